@@ -1,0 +1,1 @@
+"""FMU sources (pythonfmu slaves) and the step that builds them into FMUs."""
