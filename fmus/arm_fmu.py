@@ -1,7 +1,8 @@
 """Arm FMU: the rigid two-link planar arm of eqs. (2), (46)-(49).
 
 Inputs the joint torques tau [N m]; outputs q [rad], qd [rad/s], the tool
-centre point x, y [m] (eq. 47) and the mechanical energy [J]. The disturbance
+centre point x, y [m] (eq. 47), its velocity vx, vy [m/s] and the mechanical
+energy [J]. The disturbance
 Td(t) of eq. (49) acts inside, switchable and scalable. Integration: classic
 Runge-Kutta (order 4) with `substeps` equal steps per communication step,
 inputs held over the step.
@@ -9,15 +10,15 @@ inputs held over the step.
 
 import math
 
-from pythonfmu import DefaultExperiment
-
 from _robocosim_fmu.models.arm import (
     ArmParameters,
     kinetic_energy,
     make_accel_kernel,
     potential_energy,
 )
+from _robocosim_fmu.models.kinematics import fkine_xy, jacobian_entries
 from _robocosim_fmu.slave_support import PhysicalSlave
+from pythonfmu import DefaultExperiment
 
 _DEFAULT = ArmParameters()
 _LINK_PARAMETERS = (
@@ -45,7 +46,7 @@ class TwoLinkArm(PhysicalSlave):
             setattr(self, name, float(getattr(_DEFAULT, name)))
         self.tau1 = self.tau2 = 0.0
         self.q1 = self.q2 = self.qd1 = self.qd2 = 0.0
-        self.x = self.y = 0.0
+        self.x = self.y = self.vx = self.vy = 0.0
         self.q1_start = self.q2_start = self.qd1_start = self.qd2_start = 0.0
         self.disturbance_enabled = True
         self.disturbance_scale = 1.0
@@ -61,6 +62,8 @@ class TwoLinkArm(PhysicalSlave):
             self.output(f"qd{k}", "rad/s", f"speed of joint {k}")
         self.output("x", "m", "tool-centre point x (eq. 47)")
         self.output("y", "m", "tool-centre point y (eq. 47)")
+        self.output("vx", "m/s", "tool-centre point velocity dx/dt = J(q) qd (eq. 9)")
+        self.output("vy", "m/s", "tool-centre point velocity dy/dt = J(q) qd (eq. 9)")
         self.output("energy", "J", "kinetic + potential energy of the links",
                     getter=self._energy)
         for name, unit, text in _LINK_PARAMETERS:
@@ -84,7 +87,8 @@ class TwoLinkArm(PhysicalSlave):
         if int(self.substeps) < 1:
             raise ValueError(f"parameter substeps = {self.substeps} must be >= 1")
         if not math.isfinite(self.disturbance_scale):
-            raise ValueError(f"parameter disturbance_scale = {self.disturbance_scale} is not finite")
+            raise ValueError(f"parameter disturbance_scale = {self.disturbance_scale} "
+                             "is not finite")
         self._qdd = make_accel_kernel(p)
 
     def apply_start_values(self):
@@ -93,9 +97,11 @@ class TwoLinkArm(PhysicalSlave):
         self._update_outputs()
 
     def _update_outputs(self):
-        q1, q12 = self.q1, self.q1 + self.q2
-        self.x = self.l1 * math.cos(q1) + self.l2 * math.cos(q12)  # eq. (47)
-        self.y = self.l1 * math.sin(q1) + self.l2 * math.sin(q12)
+        q1, q2, l1, l2 = self.q1, self.q2, self.l1, self.l2
+        self.x, self.y = fkine_xy(q1, q2, l1, l2)  # eq. (47)
+        j11, j12, j21, j22 = jacobian_entries(q1, q2, l1, l2)  # eqs. (9), (48)
+        self.vx = j11 * self.qd1 + j12 * self.qd2
+        self.vy = j21 * self.qd1 + j22 * self.qd2
 
     def _energy(self):
         """Kinetic + potential energy [J], computed only when asked for."""

@@ -8,10 +8,9 @@ so the result does not depend on the step beyond the hold itself.
 
 import math
 
-from pythonfmu import DefaultExperiment
-
 from _robocosim_fmu.models.motor import MotorParameters, current_after_held_step
 from _robocosim_fmu.slave_support import PhysicalSlave
+from pythonfmu import DefaultExperiment
 
 _DEFAULT = MotorParameters()
 

@@ -1,0 +1,16 @@
+"""Discrete-time control laws of the paper, one module per law.
+
+| name                  | law                            | paper                          |
+|-----------------------|--------------------------------|--------------------------------|
+| ``torque_task_space`` | robust task-space torque law   | eq. (50)                       |
+| ``torque_on_motors``  | the same, converted to voltage | eq. (51)                       |
+| ``joint_space``       | joint-space voltage control    | (10)-(13), (16), (27)-(28): S1 |
+| ``task_space``        | task-space voltage control     | (32)-(39), (16), (44)-(45): S2 |
+
+``joint_space`` with ``robust = false`` is Simulation 1 without tau_rl (Fig. 8).
+"""
+
+from .base import DiscreteController
+from .registry import CONTROLLERS, make_controller
+
+__all__ = ["CONTROLLERS", "DiscreteController", "make_controller"]

@@ -1,0 +1,247 @@
+"""The paper's control laws as discrete-time blocks (see the package table).
+
+Every law is evaluated once per sample from the measurements at that instant.
+di_d/dt in eq. (16) needs qdd, which is not measured; it is taken by a
+backward difference of i_d over one controller period (zero at the first
+sample), as NOTES.md asks us to state.
+"""
+
+from __future__ import annotations
+
+from robocosim.models.kinematics import ikine_angles, jacobian_dot_entries, jacobian_entries
+from robocosim.models.motor import MotorParameters
+from robocosim.models.trajectory import Circle
+
+from .base import DiscreteController
+from .nominal import NominalModel, inv2
+from .robust import FORMS, robust_term
+
+# measurement names (system output connectors) and command names (system inputs)
+JOINT = ("q1", "q2", "qd1", "qd2")
+TASK = ("x", "y", "vx", "vy")
+CURRENT = ("i1", "i2")
+VOLTAGE = ("u1", "u2")
+TORQUE = ("tau1", "tau2")
+REFERENCE_SIGNALS = ("x_d", "y_d", "q1_d", "q2_d")
+CURRENT_SIGNALS = ("i1_d", "i2_d")
+
+
+class PaperLaw(DiscreteController):
+    """Parameters shared by all laws: nominal model, path, robust-term form."""
+
+    #: parameter -> default; subclasses extend it
+    DEFAULTS: dict = {
+        "length_factor": 1.1, "motor_factor": 0.9, "dynamics": "none", "elbow": "up",
+        "path_centre": [0.8, 1.0], "path_radius": 0.2, "path_period": 2.0,
+        "robust_form": "boundary", "nu": 0.0,
+    }
+
+    def __init__(self, dt: float, **params):
+        super().__init__(dt)
+        unknown = sorted(set(params) - set(self.DEFAULTS))
+        if unknown:
+            raise ValueError(f"controller '{self.name}' has no parameter(s) {', '.join(unknown)}"
+                             f"; it takes: {', '.join(sorted(self.DEFAULTS))}")
+        p = {**self.DEFAULTS, **params}
+        self.params = p
+        if p["robust_form"] not in FORMS:
+            raise ValueError(f"robust_form {p['robust_form']!r} is not one of {', '.join(FORMS)}")
+        cx, cy = (float(v) for v in p["path_centre"])
+        self.nominal = NominalModel(
+            length_factor=float(p["length_factor"]), motor_factor=float(p["motor_factor"]),
+            dynamics=p["dynamics"], elbow=p["elbow"],
+            path=Circle(cx, cy, float(p["path_radius"]), float(p["path_period"])))
+        self.form, self.nu = p["robust_form"], float(p["nu"])
+
+    def describe(self) -> dict:
+        return {"name": self.name, "dt": self.dt, **self.params}
+
+    def _robust(self, s1, s2, delta, eps):
+        return robust_term(s1, s2, delta, eps, self.form, self.nu)
+
+    def _task_sliding(self, ref, X, V):
+        """S_x (eq. 32/36), r_hat (35) and dr_hat (37) from the reference and X, dX/dt."""
+        Xd, dXd, ddXd, qd_hat, dq_hat, _, (a, b, c, d) = ref
+        beta = self.beta
+        v1 = dXd[0] + beta * (Xd[0] - X[0])
+        v2 = dXd[1] + beta * (Xd[1] - X[1])
+        r1, r2 = a * v1 + b * v2, c * v1 + d * v2  # eq. (35)
+        if self.nominal.dynamics == "none":
+            return (r1, r2), (0.0, 0.0)
+        # eq. (37): d(J^-1)/dt = -J^-1 dJ J^-1, dJ along (q_hat_d, dq_hat_d)
+        j = jacobian_dot_entries(qd_hat[0], qd_hat[1], dq_hat[0], dq_hat[1],
+                                 self.nominal.l1_hat, self.nominal.l2_hat)
+        w1, w2 = j[0] * r1 + j[1] * r2, j[2] * r1 + j[3] * r2
+        dv1 = beta * (dXd[0] - V[0]) + ddXd[0] - w1
+        dv2 = beta * (dXd[1] - V[1]) + ddXd[1] - w2
+        return (r1, r2), (a * dv1 + b * dv2, c * dv1 + d * dv2)
+
+    def _task_initial_state(self, true_lengths):
+        """Zero task-space error: X(0) = X_d(0), dX/dt(0) = dX_d/dt(0), true kinematics."""
+        l1, l2 = true_lengths
+        X, dX, _ = self.nominal.path(0.0)
+        q = ikine_angles(X[0], X[1], l1, l2, self.nominal.elbow)
+        a, b, c, d = inv2(*jacobian_entries(q[0], q[1], l1, l2))
+        return q, (a * dX[0] + b * dX[1], c * dX[0] + d * dX[1])
+
+
+class VoltageLaw(PaperLaw):
+    """Desired current i_d (eq. 13 or 39) closed by the voltage law of eq. (16)."""
+
+    DEFAULTS = {**PaperLaw.DEFAULTS, "lambda": 4.0, "gamma": 6.0, "robust": True,
+                "delta_n": 5.0, "eps_n": 0.2, "delta_m": 1.0, "eps_m": 0.05}
+    outputs = VOLTAGE
+    signals = REFERENCE_SIGNALS + CURRENT_SIGNALS
+
+    def __init__(self, dt: float, **params):
+        super().__init__(dt, **params)
+        p = self.params
+        self.lam, self.gamma = float(p["lambda"]), float(p["gamma"])
+        if self.gamma <= 0.25 / self.lam:  # eq. (25): Q > 0 needs gamma > lambda^-1 / 4
+            raise ValueError(f"gains violate eq. (25): gamma = {self.gamma} must exceed "
+                             f"1/(4 lambda) = {0.25 / self.lam:.4g}")
+        self.delta_n = float(p["delta_n"]) if p["robust"] else 0.0
+        self.eps_n, self.delta_m, self.eps_m = (float(p[k]) for k in ("eps_n", "delta_m",
+                                                                      "eps_m"))
+        m: MotorParameters = self.nominal.motor_hat
+        self.L_hat, self.R_hat, self.Kb_hat = m.L, m.R, m.Kb
+        self.reset()
+
+    def reset(self):
+        self._prev_id = None
+
+    def _voltage(self, i_d, i, qd):
+        """Eq. (16) with tau_m of eq. (28)/(45); di_d/dt by backward difference."""
+        if self._prev_id is None:
+            did1 = did2 = 0.0
+        else:
+            did1 = (i_d[0] - self._prev_id[0]) / self.dt
+            did2 = (i_d[1] - self._prev_id[1]) / self.dt
+        self._prev_id = i_d
+        e1, e2 = i[0] - i_d[0], i[1] - i_d[1]
+        m1, m2 = self._robust(e1, e2, self.delta_m, self.eps_m)  # tau_m = -delta e/|e|
+        L, R, Kb, g = self.L_hat, self.R_hat, self.Kb_hat, self.gamma
+        return (L[0] * did1 + R[0] * i[0] + Kb[0] * qd[0] - g * e1 - m1,
+                L[1] * did2 + R[1] * i[1] + Kb[1] * qd[1] - g * e2 - m2)
+
+
+class JointSpaceVoltageLaw(VoltageLaw):
+    """Simulation 1: eqs. (10)-(13), (16), (27)-(28), reference q_hat_d of eq. (33)."""
+
+    name = "joint_space"
+    DEFAULTS = {**VoltageLaw.DEFAULTS, "alpha": 120.0}
+    inputs = JOINT + CURRENT
+
+    def __init__(self, dt: float, **params):
+        super().__init__(dt, **params)
+        self.alpha = float(self.params["alpha"])
+
+    def step(self, t, y):
+        q1, q2, w1, w2, i1, i2 = y
+        Xd, _, _, (qd1, qd2), (dqd1, dqd2), (ddqd1, ddqd2), _ = self.nominal.reference(t)
+        al = self.alpha
+        e1, e2 = qd1 - q1, qd2 - q2
+        s1, s2 = dqd1 - w1 + al * e1, dqd2 - w2 + al * e2  # eq. (10)
+        r = (dqd1 + al * e1, dqd2 + al * e2)  # eq. (11)
+        dr = (ddqd1 + al * (dqd1 - w1), ddqd2 + al * (dqd2 - w2))
+        n1, n2 = self._robust(s1, s2, self.delta_n, self.eps_n)  # eq. (27)
+        f1, f2 = self.nominal.dynamics_current((q1, q2), (w1, w2), r, dr)
+        i_d = (f1 + self.lam * s1 + n1, f2 + self.lam * s2 + n2)  # eq. (13)
+        u = self._voltage(i_d, (i1, i2), (w1, w2))  # eq. (16)
+        return u, (Xd[0], Xd[1], qd1, qd2, i_d[0], i_d[1])
+
+    def initial_state(self, true_lengths):
+        """Zero joint-space error: q(0) = q_hat_d(0), qd(0) = dq_hat_d/dt(0)."""
+        _, _, _, q, dq, _, _ = self.nominal.reference(0.0)
+        return q, dq
+
+
+class TaskSpaceVoltageLaw(VoltageLaw):
+    """Simulation 2: eqs. (32)-(39), (16), (44)-(45)."""
+
+    name = "task_space"
+    DEFAULTS = {**VoltageLaw.DEFAULTS, "beta": 100.0}
+    inputs = JOINT + TASK + CURRENT
+
+    def __init__(self, dt: float, **params):
+        super().__init__(dt, **params)
+        self.beta = float(self.params["beta"])
+
+    def step(self, t, y):
+        q1, q2, w1, w2, x, yy, vx, vy, i1, i2 = y
+        ref = self.nominal.reference(t)
+        r, dr = self._task_sliding(ref, (x, yy), (vx, vy))
+        s1, s2 = r[0] - w1, r[1] - w2  # eq. (36)
+        n1, n2 = self._robust(s1, s2, self.delta_n, self.eps_n)  # eq. (44)
+        f1, f2 = self.nominal.dynamics_current((q1, q2), (w1, w2), r, dr)
+        i_d = (f1 + self.lam * s1 + n1, f2 + self.lam * s2 + n2)  # eq. (39)
+        u = self._voltage(i_d, (i1, i2), (w1, w2))  # eq. (16)
+        Xd, q_hat = ref[0], ref[3]
+        return u, (Xd[0], Xd[1], q_hat[0], q_hat[1], i_d[0], i_d[1])
+
+    def initial_state(self, true_lengths):
+        return self._task_initial_state(true_lengths)
+
+
+class TorqueTaskSpaceLaw(PaperLaw):
+    """Eq. (50): tau = D_hat dr + C_hat r + g_hat + lambda S_x + tau_n, on a torque-input arm."""
+
+    name = "torque_task_space"
+    DEFAULTS = {**PaperLaw.DEFAULTS, "beta": 100.0, "lambda": 10.0, "delta_n": 50.0,
+                "eps_n": 0.2, "robust": True}
+    inputs = JOINT + TASK
+    outputs = TORQUE
+    signals = REFERENCE_SIGNALS
+
+    def __init__(self, dt: float, **params):
+        super().__init__(dt, **params)
+        p = self.params
+        self.beta, self.lam = float(p["beta"]), float(p["lambda"])
+        self.delta_n = float(p["delta_n"]) if p["robust"] else 0.0
+        self.eps_n = float(p["eps_n"])
+
+    def torque(self, t, y):
+        q1, q2, w1, w2, x, yy, vx, vy = y[:8]
+        ref = self.nominal.reference(t)
+        r, dr = self._task_sliding(ref, (x, yy), (vx, vy))
+        s1, s2 = r[0] - w1, r[1] - w2  # eq. (36)
+        n1, n2 = self._robust(s1, s2, self.delta_n, self.eps_n)
+        f1, f2 = self.nominal.dynamics_torque((q1, q2), (w1, w2), r, dr)
+        return (f1 + self.lam * s1 + n1, f2 + self.lam * s2 + n2), ref  # eq. (50)
+
+    def step(self, t, y):
+        tau, ref = self.torque(t, y)
+        return tau, (ref[0][0], ref[0][1], ref[3][0], ref[3][1])
+
+    def initial_state(self, true_lengths):
+        return self._task_initial_state(true_lengths)
+
+
+class TorqueLawOnMotors(TorqueTaskSpaceLaw):
+    """Eq. (51): the torque law of eq. (50) given to the motors as u = K_tau^-1 tau.
+
+    K_tau = H R^-1 per channel (the motor's standstill steady state, NOTES.md);
+    the desired current it implies is i_d = H^-1 tau.
+    """
+
+    name = "torque_on_motors"
+    DEFAULTS = {**TorqueTaskSpaceLaw.DEFAULTS, "k_tau": [10.0, 10.0]}
+    outputs = VOLTAGE
+    signals = REFERENCE_SIGNALS + CURRENT_SIGNALS
+
+    def __init__(self, dt: float, **params):
+        super().__init__(dt, **params)
+        k = [float(v) for v in self.params["k_tau"]]
+        if len(k) != 2 or min(k) <= 0.0:
+            raise ValueError(f"k_tau must be two positive numbers [N m/V], got {k}")
+        self.k_tau = k
+        self.H = self.nominal.motor.H
+
+    def step(self, t, y):
+        tau, ref = self.torque(t, y)
+        u = (tau[0] / self.k_tau[0], tau[1] / self.k_tau[1])  # eq. (51)
+        return u, (ref[0][0], ref[0][1], ref[3][0], ref[3][1],
+                   tau[0] / self.H[0], tau[1] / self.H[1])
+
+
+__all__ = ["JointSpaceVoltageLaw", "TaskSpaceVoltageLaw", "TorqueLawOnMotors", "TorqueTaskSpaceLaw"]

@@ -1,0 +1,147 @@
+"""The signal bus: every value the master moves, in preallocated ctypes arrays.
+
+Built once from the system structure; the stepping loop then only indexes
+these arrays. Per slave: one output array (all of its outputs anybody
+reads), one input array (all of its connected inputs). Connections become
+``transfers`` (input slot <- output slot, with the SSP linear transformation),
+system inputs become command targets, system outputs become measurement
+sources, system parameters become start-value targets.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ScenarioError, SystemError_
+from .system import SystemStructure
+
+
+@dataclass
+class Port:
+    """One slave's side of the bus."""
+
+    name: str
+    slave: object
+    out_names: list[str] = field(default_factory=list)
+    in_names: list[str] = field(default_factory=list)
+
+    def allocate(self):
+        s = self.slave
+        self.component = s.component
+        self.get, self.set, self.do_step = s.raw_get_real, s.raw_set_real, s.raw_do_step
+        self.out_vrs, self.out_buf = s.real_port(self.out_names)
+        self.in_vrs, self.in_buf = s.real_port(self.in_names)
+        self.n_out, self.n_in = len(self.out_names), len(self.in_names)
+        self.out_np = np.ctypeslib.as_array(self.out_buf) if self.n_out else np.zeros(0)
+
+
+class SignalBus:
+    def __init__(self, system: SystemStructure, slaves: dict, extra_outputs=()):
+        self.system = system
+        self.ports = {name: Port(name, slave) for name, slave in slaves.items()}
+        self._out_index: dict[tuple[str, str], int] = {}
+        # collect the outputs each port must deliver and the inputs it receives
+        component_links, command_links, measurement_links, parameter_links = [], [], [], []
+        for c in system.connections:
+            if c.start.element and c.end.element:
+                component_links.append(c)
+            elif c.start.element is None and c.end.element:
+                kind = system.connectors[c.start.connector]
+                (command_links if kind == "input" else parameter_links).append(c)
+            elif c.start.element and c.end.element is None:
+                measurement_links.append(c)
+            else:
+                raise SystemError_(f"{system.path}: connection {c.start} -> {c.end} joins two "
+                                   "system connectors")
+        for name in extra_outputs:
+            inst, _, var = name.partition(".")
+            if inst not in self.ports or not var:
+                raise ScenarioError(f"output variable '{name}': expected instance.variable "
+                                    f"with instance one of {', '.join(self.ports)}")
+            v = self.ports[inst].slave.variable(var)
+            if v.causality not in ("output", "local", "parameter", "calculatedParameter"):
+                raise ScenarioError(f"output variable '{name}' is {v.causality}, not readable")
+            self._output_slot(inst, var)
+        for c in component_links + measurement_links:
+            self._output_slot(c.start.element, c.start.connector)
+        for c in component_links + command_links:
+            port = self.ports[c.end.element]
+            if c.end.connector not in port.in_names:
+                port.in_names.append(c.end.connector)
+        for port in self.ports.values():
+            port.allocate()
+
+        def in_slot(c):
+            port = self.ports[c.end.element]
+            return port.in_buf, port.in_names.index(c.end.connector)
+
+        def out_slot(c):
+            port = self.ports[c.start.element]
+            return port.out_buf, self._out_index[(c.start.element, c.start.connector)]
+
+        #: per destination port: (dst, di, src, si, factor, offset)
+        self.transfers = {name: [] for name in self.ports}
+        self.transfer_sources = {name: set() for name in self.ports}
+        for c in component_links:
+            dst, di = in_slot(c)
+            src, si = out_slot(c)
+            self.transfers[c.end.element].append((dst, di, src, si, c.factor, c.offset))
+            self.transfer_sources[c.end.element].add(c.start.element)
+        #: system input name -> [(dst, di, factor, offset)]
+        self.command_targets = {n: [] for n in system.inputs_of_system()}
+        for c in command_links:
+            dst, di = in_slot(c)
+            self.command_targets[c.start.connector].append((dst, di, c.factor, c.offset))
+        #: system output name -> (src, si, factor, offset)
+        self.measurement_sources = {}
+        for c in measurement_links:
+            src, si = out_slot(c)
+            self.measurement_sources[c.end.connector] = (src, si, c.factor, c.offset)
+        #: system parameter -> [(instance, variable, factor, offset)]
+        self.parameter_targets = {}
+        for c in parameter_links:
+            self.parameter_targets.setdefault(c.start.connector, []).append(
+                (c.end.element, c.end.connector, c.factor, c.offset))
+
+    def _output_slot(self, inst: str, var: str) -> int:
+        key = (inst, var)
+        if key not in self._out_index:
+            port = self.ports[inst]
+            self._out_index[key] = len(port.out_names)
+            port.out_names.append(var)
+        return self._out_index[key]
+
+    def output_column(self, inst: str, var: str) -> tuple[str, int]:
+        return inst, self._out_index[(inst, var)]
+
+    def measurement_reader(self, names):
+        """A function returning the system outputs `names` as a tuple of floats."""
+        missing = [n for n in names if n not in self.measurement_sources]
+        if missing:
+            raise ScenarioError(f"system {self.system.path} has no output connector(s) "
+                                f"{', '.join(missing)} that the controller reads "
+                                f"(it has: {', '.join(self.measurement_sources) or 'none'})")
+        sources = [self.measurement_sources[n] for n in names]
+        if all(f == 1.0 and o == 0.0 for _, _, f, o in sources):
+            pairs = [(src, si) for src, si, _, _ in sources]
+            return lambda: tuple([src[si] for src, si in pairs])
+        return lambda: tuple([src[si] * f + o for src, si, f, o in sources])
+
+    def command_writer(self, names):
+        """A function writing the system inputs `names` from a sequence of floats."""
+        missing = [n for n in names if n not in self.command_targets]
+        if missing:
+            raise ScenarioError(f"system {self.system.path} has no input connector(s) "
+                                f"{', '.join(missing)} that the controller drives "
+                                f"(it has: {', '.join(self.command_targets) or 'none'})")
+        targets = [(j, dst, di, f, o) for j, n in enumerate(names)
+                   for dst, di, f, o in self.command_targets[n]]
+
+        def write(values):
+            for j, dst, di, f, o in targets:
+                dst[di] = values[j] * f + o
+
+        return write

@@ -1,0 +1,222 @@
+"""The stepping loop: set up slaves and controller, step, stop cleanly.
+
+Time is t_k = t0 + k h. At each grid point k the controller (if this is
+one of its samples) reads the measurements and writes commands that are
+held until its next sample; then observers see point k; then the algorithm
+steps to t_{k+1}. A failure (FMU error status, non-finite output, a
+controller that raises, Ctrl-C) ends the loop with every point up to it
+recorded, and says where and why.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robocosim.controllers import make_controller
+
+from .algorithm import ALGORITHMS, StepFailure, read_outputs
+from .bus import SignalBus
+from .errors import RobocosimError, ScenarioError, SimulationError
+from .scenario import Scenario
+from .slave import Fmi2Slave
+from .system import check_connections, read_system
+
+log = logging.getLogger("robocosim")
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    results: np.ndarray  # structured, 'time' first
+    completed: bool
+    stop_reason: str
+    stop_time_reached: float
+    steps: int
+    wall_time: float
+    controller: dict | None = None
+    initial_state: dict = field(default_factory=dict)
+
+
+class Execution:
+    """One run of a scenario. ``run()`` returns a :class:`RunResult`."""
+
+    def __init__(self, scenario: Scenario, observers=(), logging_on: bool = False):
+        scenario.check()
+        self.scenario = scenario
+        self.observers = list(observers)
+        self.logging_on = logging_on
+        self.slaves: dict[str, Fmi2Slave] = {}
+        self.controller = None
+        self.initial_state = {}
+
+    # -- set-up ------------------------------------------------------------------
+    def _instantiate(self):
+        sc = self.scenario
+        self.system = read_system(sc.system)
+        for name, path in self.system.components.items():
+            self.slaves[name] = Fmi2Slave(path, name, logging_on=self.logging_on)
+        check_connections(self.system, {n: s.variables for n, s in self.slaves.items()})
+        self.bus = SignalBus(self.system, self.slaves, sc.output_variables)
+        self.algorithm = ALGORITHMS[sc.algorithm](self.bus, sc.order)
+        if sc.controller:
+            period = sc.step_size * sc.controller_decimation()
+            try:
+                self.controller = make_controller(sc.controller, period,
+                                                  sc.controller_parameters)
+            except ValueError as err:
+                raise ScenarioError(f"{sc.path or 'scenario'}: controller: {err}") from None
+            self.read_measurements = self.bus.measurement_reader(self.controller.inputs)
+            self.write_commands = self.bus.command_writer(self.controller.outputs)
+            self.commands = np.zeros(len(self.controller.outputs))  # held between samples
+            self.signals = np.zeros(len(self.controller.signals))
+
+    def _start_values(self) -> dict:
+        sc = self.scenario
+        values = {}
+        if self.controller is not None and sc.initial_from_controller:
+            q, qd = self.controller.initial_state(sc.link_lengths)
+            self.initial_state = {"q1_start": q[0], "q2_start": q[1],
+                                  "qd1_start": qd[0], "qd2_start": qd[1]}
+            missing = [k for k in self.initial_state if k not in self.bus.parameter_targets]
+            if missing:
+                raise ScenarioError(
+                    f"{sc.path or 'scenario'}: initial_state.from_controller needs system "
+                    f"parameter connector(s) {', '.join(missing)} in {self.system.path}")
+            values.update(self.initial_state)
+        values.update(sc.start_values)
+        return values
+
+    def _apply_start_values(self, values: dict):
+        for key, value in values.items():
+            if key in self.bus.parameter_targets:
+                for inst, var, f, o in self.bus.parameter_targets[key]:
+                    self.slaves[inst].set_value(var, value * f + o
+                                                if not isinstance(value, bool) else value)
+                continue
+            inst, dot, var = key.partition(".")
+            if not dot or inst not in self.slaves:
+                raise ScenarioError(
+                    f"start value '{key}': expected instance.variable (instances: "
+                    f"{', '.join(self.slaves)}) or a system parameter "
+                    f"({', '.join(self.bus.parameter_targets) or 'none'})")
+            v = self.slaves[inst].variable(var)
+            if v.causality not in ("parameter", "input") and v.initial != "exact" \
+                    and v.initial != "approx":
+                raise ScenarioError(f"start value '{key}': {inst}.{var} is {v.causality} "
+                                    "and cannot be set")
+            self.slaves[inst].set_value(var, value)
+
+    def _initialize(self):
+        sc = self.scenario
+        values = self._start_values()
+        for s in self.slaves.values():
+            s.setup(sc.start_time, sc.stop_time)
+            s.enter_initialization_mode()
+        self._apply_start_values(values)
+        for s in self.slaves.values():
+            s.exit_initialization_mode()
+        for p in self.bus.ports.values():
+            read_outputs(p, sc.start_time)
+
+    # -- the run -----------------------------------------------------------------
+    def run(self) -> RunResult:
+        sc = self.scenario
+        h, t0 = sc.step_size, sc.start_time
+        n_steps = int(math.floor((sc.stop_time - t0) / h + 1e-9))
+        wall0 = time.perf_counter()
+        try:
+            self._instantiate()
+            self._initialize()
+        except BaseException:
+            self._free()
+            raise
+        for obs in self.observers:
+            obs.simulation_initialized(self, n_steps)
+        k, completed, reason = 0, False, "completed"
+        decimation = sc.controller_decimation() if self.controller else 0
+        step, observers = self.algorithm.step, self.observers
+        controller, read, write = self.controller, None, None
+        if controller is not None:
+            read, write = self.read_measurements, self.write_commands
+        t = t0
+        try:
+            while True:
+                t = t0 + k * h
+                if controller is not None and k % decimation == 0:
+                    try:
+                        u, sig = controller.step(t, read())
+                    except Exception as err:
+                        raise SimulationError(f"controller '{controller.name}' raised "
+                                              f"{type(err).__name__}: {err} at t = {t:.10g} s"
+                                              ) from err
+                    if not all(map(math.isfinite, u)):
+                        raise SimulationError(f"controller '{controller.name}' returned "
+                                              f"non-finite commands {tuple(u)} at t = {t:.10g} s")
+                    self.commands[:] = u
+                    self.signals[:] = sig
+                    if k < n_steps:
+                        write(u)
+                for obs in observers:
+                    obs.step_complete(k, t)
+                if k == n_steps:
+                    completed = True
+                    break
+                step(t, h)
+                k += 1
+        except StepFailure as err:
+            reason = str(err)
+        except SimulationError as err:
+            reason = str(err)
+        except KeyboardInterrupt:
+            reason = f"interrupted (Ctrl-C) at t = {t:.10g} s"
+        finally:
+            wall = time.perf_counter() - wall0
+            self._terminate()
+        result = RunResult(
+            scenario=sc, results=self._collect(), completed=completed, stop_reason=reason,
+            stop_time_reached=t0 + k * h if completed else t, steps=k, wall_time=wall,
+            controller=self.controller.describe() if self.controller else None,
+            initial_state=self.initial_state)
+        if not completed:
+            log.error("run stopped: %s", reason)
+        for obs in observers:
+            obs.simulation_ended(result)
+        self._free()
+        return result
+
+    def _collect(self) -> np.ndarray:
+        for obs in self.observers:
+            if hasattr(obs, "results"):
+                return obs.results()
+        return np.zeros(0, dtype=[("time", float)])
+
+    def _terminate(self):
+        for s in self.slaves.values():
+            try:
+                s.terminate()
+            except Exception as err:  # a broken FMU must not hide the run's results
+                log.warning("%s: terminate failed: %s", s.name, err)
+
+    def _free(self):
+        for s in self.slaves.values():
+            try:
+                s.free()
+            except Exception as err:
+                log.warning("%s: free failed: %s", s.name, err)
+        self.slaves.clear()
+
+
+def run_scenario(scenario: Scenario, observers=(), logging_on=False) -> RunResult:
+    from .observers import TimeSeriesRecorder
+
+    if not any(isinstance(o, TimeSeriesRecorder) for o in observers):
+        observers = [TimeSeriesRecorder(scenario.record_every), *observers]
+    return Execution(scenario, observers, logging_on).run()
+
+
+__all__ = ["Execution", "RobocosimError", "RunResult", "run_scenario"]

@@ -1,0 +1,199 @@
+"""One FMU instance, as the master sees it.
+
+:class:`Fmi2Slave` wraps fmpy's ``FMU2Slave``: fmpy loads the library and
+binds the FMI functions; this class resolves value references once and
+hands the stepping loop fmpy's raw ctypes functions with preallocated
+arrays, so a step makes no Python lists and no dict look-ups.
+FMU log messages go to Python logging, under ``robocosim.fmu.<instance>``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import difflib
+import logging
+import shutil
+from collections import defaultdict, deque
+from pathlib import Path
+
+from .errors import FmuError, ScenarioError
+from .fmu_check import check_fmu
+
+OK, WARNING, DISCARD, ERROR, FATAL, PENDING = range(6)
+STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
+_LEVELS = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
+           logging.INFO)
+
+#: the last messages each instance logged, to explain a failing call
+recent_messages: dict[str, deque] = defaultdict(lambda: deque(maxlen=5))
+
+
+def _log_message(env, instance_name, status, category, message):
+    name = instance_name.decode("utf-8", "replace") if instance_name else "?"
+    text = message.decode("utf-8", "replace") if message else ""
+    level = _LEVELS[status] if 0 <= status < len(_LEVELS) else logging.ERROR
+    logging.getLogger(f"robocosim.fmu.{name}").log(level, "%s", text)
+    if status >= WARNING:
+        recent_messages[name].append(text)
+
+
+def _make_callbacks():
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+    from fmpy.logging import addLoggerProxy
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(_log_message)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(ctypes.byref(cb))  # formats the printf-style varargs
+    return cb
+
+
+_CALLBACKS = None  # created on first use, kept alive for the process
+
+
+def close_matches(name: str, candidates) -> str:
+    near = difflib.get_close_matches(name, list(candidates), n=3, cutoff=0.5)
+    return f" (close: {', '.join(near)})" if near else ""
+
+
+class Fmi2Slave:
+    """An instantiated FMI 2.0 co-simulation FMU."""
+
+    fmi_version = "2.0"
+
+    def __init__(self, path, instance_name: str, logging_on: bool = False):
+        global _CALLBACKS
+        from fmpy import extract
+        from fmpy.fmi2 import FMU2Slave
+
+        self.path = Path(path)
+        self.name = instance_name
+        self.model_description = md = check_fmu(self.path)
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.capabilities = md.coSimulation
+        self._unzip_dir = extract(str(self.path))
+        try:
+            self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip_dir,
+                                  modelIdentifier=md.coSimulation.modelIdentifier,
+                                  instanceName=instance_name)
+            if _CALLBACKS is None:
+                _CALLBACKS = _make_callbacks()
+            self._fmu.instantiate(callbacks=_CALLBACKS, loggingOn=logging_on)
+        except Exception as err:
+            shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            raise FmuError(f"{self.path}: cannot instantiate '{instance_name}': {err}") from None
+        f = self._fmu._functions
+        self.component = self._fmu.component
+        # raw ctypes functions for the stepping loop: they return the status
+        self.raw_get_real = f["fmi2GetReal"]
+        self.raw_set_real = f["fmi2SetReal"]
+        self.raw_do_step = f["fmi2DoStep"]
+        self._freed = False
+
+    # -- variables -------------------------------------------------------------
+    def variable(self, name: str):
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise ScenarioError(f"{self.name}: no variable '{name}' in {self.path.name}"
+                                + close_matches(name, self.variables)) from None
+
+    def real_port(self, names):
+        """(value references, values) ctypes arrays for the Real variables `names`."""
+        for n in names:
+            v = self.variable(n)
+            if v.type != "Real":
+                raise ScenarioError(f"{self.name}.{n} is {v.type}, expected Real")
+        vrs = (ctypes.c_uint * len(names))(*[self.variables[n].valueReference for n in names])
+        values = (ctypes.c_double * len(names))()
+        return vrs, values
+
+    # -- FMI calls with status checks (setup, not the hot loop) ------------------
+    def _check(self, what, status):
+        if status > WARNING:
+            raise FmuError(self.describe_failure(what, status))
+
+    def describe_failure(self, what: str, status: int) -> str:
+        label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+        said = "; ".join(recent_messages.get(self.name, ()))
+        return f"{self.name}: {what} returned {label}" + (f" ({said})" if said else "")
+
+    def _call(self, what, fname, *args):
+        try:
+            return self._fmu._functions[fname](self.component, *args)
+        except OSError as err:  # a crash inside the FMU surfaces here on some platforms
+            raise FmuError(f"{self.name}: {what} crashed: {err}") from None
+
+    def setup(self, start_time: float, stop_time: float | None = None):
+        self._check("fmi2SetupExperiment",
+                    self._call("fmi2SetupExperiment", "fmi2SetupExperiment", 0, 0.0,
+                               start_time, stop_time is not None, stop_time or 0.0))
+
+    def enter_initialization_mode(self):
+        self._check("fmi2EnterInitializationMode",
+                    self._call("fmi2EnterInitializationMode", "fmi2EnterInitializationMode"))
+
+    def exit_initialization_mode(self):
+        self._check("fmi2ExitInitializationMode",
+                    self._call("fmi2ExitInitializationMode", "fmi2ExitInitializationMode"))
+
+    def set_value(self, name: str, value):
+        """Set one variable of any type by name (start values, parameters)."""
+        v = self.variable(name)
+        vr = (ctypes.c_uint * 1)(v.valueReference)
+        try:
+            if v.type == "Real":
+                arr, fname = (ctypes.c_double * 1)(float(value)), "fmi2SetReal"
+            elif v.type in ("Integer", "Enumeration"):
+                if isinstance(value, float) and not value.is_integer():
+                    raise ScenarioError(f"{self.name}.{name} is {v.type}, got {value!r}")
+                arr, fname = (ctypes.c_int * 1)(int(value)), "fmi2SetInteger"
+            elif v.type == "Boolean":
+                arr, fname = (ctypes.c_int * 1)(1 if value else 0), "fmi2SetBoolean"
+            else:
+                raise ScenarioError(f"{self.name}.{name}: cannot set a {v.type} variable")
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{self.name}.{name} is {v.type}, got {value!r}") from None
+        self._check(f"setting {name} = {value!r}", self._call(fname, fname, vr, 1, arr))
+
+    def get_real(self, names) -> list[float]:
+        vrs, values = self.real_port(names)
+        self._check("fmi2GetReal", self._call("fmi2GetReal", "fmi2GetReal", vrs, len(names),
+                                              values))
+        return list(values)
+
+    def do_step(self, t: float, h: float) -> int:
+        return self.raw_do_step(self.component, t, h, 1)
+
+    # -- state ----------------------------------------------------------------
+    def get_state(self):
+        if not self.capabilities.canGetAndSetFMUstate:
+            raise FmuError(f"{self.name}: FMU cannot get and set its state")
+        return self._fmu.getFMUstate()
+
+    def set_state(self, state):
+        self._fmu.setFMUstate(state)
+
+    def free_state(self, state):
+        self._fmu.freeFMUstate(state)
+
+    # -- end --------------------------------------------------------------------
+    def terminate(self):
+        if not self._freed:
+            self._call("fmi2Terminate", "fmi2Terminate")
+
+    def free(self):
+        if self._freed:
+            return
+        self._freed = True
+        try:
+            self._fmu.freeInstance()
+        finally:
+            shutil.rmtree(self._unzip_dir, ignore_errors=True)
