@@ -24,6 +24,7 @@ class StepFailure(SimulationError):
 
 
 def _fail(port, call, status, t):
+    port.slave.note_status(status)
     raise StepFailure(f"{port.slave.describe_failure(call, status)} at t = {t:.10g} s",
                       port.name)
 

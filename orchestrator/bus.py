@@ -10,7 +10,6 @@ sources, system parameters become start-value targets.
 
 from __future__ import annotations
 
-import ctypes
 from dataclasses import dataclass, field
 
 import numpy as np

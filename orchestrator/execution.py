@@ -16,7 +16,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from robocosim.controllers import make_controller
 
 from .algorithm import ALGORITHMS, StepFailure, read_outputs
@@ -45,7 +44,7 @@ class RunResult:
 class Execution:
     """One run of a scenario. ``run()`` returns a :class:`RunResult`."""
 
-    def __init__(self, scenario: Scenario, observers=(), logging_on: bool = False):
+    def __init__(self, scenario: Scenario, observers=(), logging_on: bool = True):
         scenario.check()
         self.scenario = scenario
         self.observers = list(observers)
@@ -211,7 +210,7 @@ class Execution:
         self.slaves.clear()
 
 
-def run_scenario(scenario: Scenario, observers=(), logging_on=False) -> RunResult:
+def run_scenario(scenario: Scenario, observers=(), logging_on=True) -> RunResult:
     from .observers import TimeSeriesRecorder
 
     if not any(isinstance(o, TimeSeriesRecorder) for o in observers):

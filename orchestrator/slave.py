@@ -68,7 +68,7 @@ class Fmi2Slave:
 
     fmi_version = "2.0"
 
-    def __init__(self, path, instance_name: str, logging_on: bool = False):
+    def __init__(self, path, instance_name: str, logging_on: bool = True):
         global _CALLBACKS
         from fmpy import extract
         from fmpy.fmi2 import FMU2Slave
@@ -96,6 +96,7 @@ class Fmi2Slave:
         self.raw_set_real = f["fmi2SetReal"]
         self.raw_do_step = f["fmi2DoStep"]
         self._freed = False
+        self.fatal = False
 
     # -- variables -------------------------------------------------------------
     def variable(self, name: str):
@@ -118,7 +119,13 @@ class Fmi2Slave:
     # -- FMI calls with status checks (setup, not the hot loop) ------------------
     def _check(self, what, status):
         if status > WARNING:
+            self.note_status(status)
             raise FmuError(self.describe_failure(what, status))
+
+    def note_status(self, status: int) -> None:
+        """Remember a fatal status: FMI 2.0 then allows no further call, not even free."""
+        if status == FATAL:
+            self.fatal = True
 
     def describe_failure(self, what: str, status: int) -> str:
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
@@ -186,14 +193,17 @@ class Fmi2Slave:
 
     # -- end --------------------------------------------------------------------
     def terminate(self):
-        if not self._freed:
+        if not (self._freed or self.fatal):
             self._call("fmi2Terminate", "fmi2Terminate")
 
     def free(self):
+        """Free the instance and unload its library; after fmi2Fatal the instance is left
+        alone as FMI 2.0 requires (freeing a corrupted instance can crash the process)."""
         if self._freed:
             return
         self._freed = True
         try:
-            self._fmu.freeInstance()
+            if not self.fatal:
+                self._fmu.freeInstance()
         finally:
             shutil.rmtree(self._unzip_dir, ignore_errors=True)

@@ -1,0 +1,164 @@
+"""The ``robocosim`` command line, shaped like fmpy's and cosim-cli's.
+
+    robocosim build [--out DIR] [--force]
+    robocosim run SCENARIO [--stop-time T] [--step-size H] [--algorithm A]
+                  [--set NAME=VALUE ...] [--output-dir DIR] [--no-plots]
+    robocosim info FILE            (FMU, .ssd, .ssp or system folder)
+    robocosim validate FILE        (exit code = number of problems)
+
+A user mistake ends with one line on stderr and a non-zero exit; ``-v``
+adds the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from robocosim import __version__
+
+from .errors import RobocosimError
+
+log = logging.getLogger("robocosim")
+
+EXIT_USAGE, EXIT_STOPPED = 2, 1
+
+
+def _build(args) -> int:
+    from robocosim.fmus.build import BuildError, build_all
+
+    try:
+        build_all(args.out, force=args.force, log=lambda m: print(m))
+    except BuildError as err:
+        raise RobocosimError(str(err)) from None
+    return 0
+
+
+def _default_output_dir(scenario) -> Path:
+    return Path("out") / scenario.name
+
+
+def _run(args) -> int:
+    from .execution import run_scenario
+    from .metrics import compute_metrics
+    from .observers import ProgressBar, RunFilesWriter
+    from .scenario import load_scenario
+    from .summary import print_summary
+
+    scenario = load_scenario(args.scenario)
+    changes = {"stop_time": args.stop_time, "step_size": args.step_size,
+               "algorithm": args.algorithm}
+    for key, value in changes.items():
+        if value is not None:
+            setattr(scenario, key, value)
+    if args.step_size is not None and scenario.controller_period is not None \
+            and args.controller_period is None:
+        scenario.controller_period = args.step_size  # the controller follows the new step
+    if args.controller_period is not None:
+        scenario.controller_period = args.controller_period
+    scenario.apply_overrides(args.set or [])
+    scenario.check()
+    out = Path(args.output_dir) if args.output_dir else _default_output_dir(scenario)
+    writer = RunFilesWriter(out, plots=not args.no_plots)
+    observers = [writer]
+    if args.progress or (args.progress is None and sys.stderr.isatty()):
+        observers.append(ProgressBar())
+    result = run_scenario(scenario, observers, logging_on=not args.no_fmu_logging)
+    print_summary(result, compute_metrics(result), writer.files)
+    if not result.completed:
+        print(f"robocosim: run stopped: {result.stop_reason}; results up to "
+              f"t = {result.stop_time_reached:.6g} s kept in {out}", file=sys.stderr)
+        return EXIT_STOPPED
+    return 0
+
+
+def _info(args) -> int:
+    from .info import describe
+
+    print(describe(Path(args.file)))
+    return 0
+
+
+def _validate(args) -> int:
+    from .info import validate_file
+
+    problems = validate_file(Path(args.file))
+    for p in problems:
+        print(p)
+    print(f"{args.file}: {len(problems)} problem(s)")
+    return min(len(problems), 125)
+
+
+def _reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    return reproduce(Path(args.output_dir))
+
+
+def make_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="robocosim", description=(
+        "FMI co-simulation of electrically driven robot arms under robust task-space "
+        "voltage control"))
+    p.add_argument("--version", action="version", version=f"robocosim {__version__}")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging and tracebacks")
+    p.add_argument("--log-level", default=None,
+                   choices=["DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    b = sub.add_parser("build", help="build the FMUs from fmus/ and validate them")
+    b.add_argument("--out", type=Path, default=None, help="output folder (default fmus/build)")
+    b.add_argument("--force", action="store_true", help="rebuild even when up to date")
+    b.set_defaults(func=_build)
+
+    r = sub.add_parser("run", help="run a scenario (TOML)")
+    r.add_argument("scenario", type=Path)
+    r.add_argument("--stop-time", type=float)
+    r.add_argument("--step-size", type=float, help="communication step [s]")
+    r.add_argument("--controller-period", type=float,
+                   help="controller sample period [s] (default: follows --step-size)")
+    r.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"])
+    r.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="start value (instance.variable or system parameter) or "
+                        "controller.parameter; repeatable")
+    r.add_argument("--output-dir", type=Path, help="default: out/<scenario name>")
+    r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--progress", action="store_true", default=None)
+    r.add_argument("--no-fmu-logging", action="store_true",
+                   help="instantiate the FMUs with logging off (their errors may go unsaid)")
+    r.set_defaults(func=_run)
+
+    i = sub.add_parser("info", help="describe an FMU or an SSP system")
+    i.add_argument("file")
+    i.set_defaults(func=_info)
+
+    v = sub.add_parser("validate", help="check an FMU or SSP system; exit code = problems")
+    v.add_argument("file")
+    v.set_defaults(func=_validate)
+
+    rp = sub.add_parser("reproduce", help="run every case of the paper's Section 5")
+    rp.add_argument("--output-dir", default="out/reproduction")
+    rp.set_defaults(func=_reproduce)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    level = "DEBUG" if args.verbose else (args.log_level or "WARNING")
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except RobocosimError as err:
+        if args.verbose:
+            log.exception("failed")
+        print(f"robocosim: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("robocosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

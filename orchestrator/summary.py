@@ -1,0 +1,32 @@
+"""The one-screen summary ``robocosim run`` prints."""
+
+from __future__ import annotations
+
+UNITS = (("max_task_error_mm", "max task error", "mm"),
+         ("rms_task_error_mm", "rms task error", "mm"),
+         ("final_task_error_mm", "final task error", "mm"),
+         ("max_joint_error_mrad", "max joint error", "mrad"),
+         ("max_voltage_V", "max |u|", "V"),
+         ("max_current_A", "max |i|", "A"),
+         ("max_current_error_A", "max |i - i_d|", "A"),
+         ("max_current_error_after_50ms_A", "max |i - i_d| after 50 ms", "A"))
+
+
+def print_summary(result, metrics: dict, files=(), stream=None) -> None:
+    import sys
+
+    out = stream or sys.stdout
+    sc = result.scenario
+    ctl = result.controller["name"] if result.controller else "none"
+    print(f"scenario   {sc.name}  ({sc.path})", file=out)
+    print(f"system     {sc.system}", file=out)
+    print(f"controller {ctl}, step {sc.step_size:g} s, {sc.algorithm}", file=out)
+    state = "completed" if result.completed else f"STOPPED: {result.stop_reason}"
+    print(f"run        {result.steps} steps to t = {result.stop_time_reached:g} s in "
+          f"{result.wall_time:.2f} s wall: {state}", file=out)
+    for key, label, unit in UNITS:
+        value = metrics.get(key)
+        if value is not None:
+            print(f"  {label:<28s} {value:12.4f} {unit}", file=out)
+    if files:
+        print(f"files      {files[0].parent}/: " + ", ".join(f.name for f in files), file=out)
