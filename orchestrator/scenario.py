@@ -150,7 +150,7 @@ def _check_section(path, text, section: str, table: dict) -> None:
             raise ScenarioError(f"{path}{_line_of(text, key)}: unknown key '{label}'"
                                 + close_matches(key, allowed))
         if not isinstance(value, allowed[key]) or (isinstance(value, bool)
-                                                   and allowed[key] != bool):
+                                                   and allowed[key] is not bool):
             expected = allowed[key]
             names = (" or ".join(t.__name__ for t in expected) if isinstance(expected, tuple)
                      else expected.__name__)
