@@ -36,6 +36,13 @@ class Port:
         self.n_out, self.n_in = len(self.out_names), len(self.in_names)
         self.out_np = np.ctypeslib.as_array(self.out_buf) if self.n_out else np.zeros(0)
 
+    def load_inputs(self):
+        """Fill the input array with the FMU's current input values (its start values)."""
+        if self.n_in:
+            status = self.get(self.component, self.in_vrs, self.n_in, self.in_buf)
+            if status > 1:
+                self.slave._check("fmi2GetReal of inputs", status)
+
 
 class SignalBus:
     def __init__(self, system: SystemStructure, slaves: dict, extra_outputs=()):
@@ -99,11 +106,20 @@ class SignalBus:
         for c in measurement_links:
             src, si = out_slot(c)
             self.measurement_sources[c.end.connector] = (src, si, c.factor, c.offset)
+        self._command_links = command_links
         #: system parameter -> [(instance, variable, factor, offset)]
         self.parameter_targets = {}
         for c in parameter_links:
             self.parameter_targets.setdefault(c.start.connector, []).append(
                 (c.end.element, c.end.connector, c.factor, c.offset))
+
+    def input_targets_by_name(self) -> dict:
+        """system input -> [(instance, variable, factor, offset)], for start values."""
+        targets = {}
+        for c in self._command_links:
+            targets.setdefault(c.start.connector, []).append(
+                (c.end.element, c.end.connector, c.factor, c.offset))
+        return targets
 
     def _output_slot(self, inst: str, var: str) -> int:
         key = (inst, var)

@@ -91,9 +91,10 @@ class Execution:
         return values
 
     def _apply_start_values(self, values: dict):
+        system_targets = {**self.bus.input_targets_by_name(), **self.bus.parameter_targets}
         for key, value in values.items():
-            if key in self.bus.parameter_targets:
-                for inst, var, f, o in self.bus.parameter_targets[key]:
+            if key in system_targets:  # a system parameter or input connector
+                for inst, var, f, o in system_targets[key]:
                     self.slaves[inst].set_value(var, value * f + o
                                                 if not isinstance(value, bool) else value)
                 continue
@@ -101,8 +102,8 @@ class Execution:
             if not dot or inst not in self.slaves:
                 raise ScenarioError(
                     f"start value '{key}': expected instance.variable (instances: "
-                    f"{', '.join(self.slaves)}) or a system parameter "
-                    f"({', '.join(self.bus.parameter_targets) or 'none'})")
+                    f"{', '.join(self.slaves)}) or a system connector "
+                    f"({', '.join(system_targets) or 'none'})")
             v = self.slaves[inst].variable(var)
             if v.causality not in ("parameter", "input") and v.initial != "exact" \
                     and v.initial != "approx":
@@ -120,6 +121,7 @@ class Execution:
         for s in self.slaves.values():
             s.exit_initialization_mode()
         for p in self.bus.ports.values():
+            p.load_inputs()  # inputs nobody drives keep their start values
             read_outputs(p, sc.start_time)
 
     # -- the run -----------------------------------------------------------------

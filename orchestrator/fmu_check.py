@@ -40,6 +40,18 @@ def _check_zip(path: Path) -> list[str]:
     return names
 
 
+def _declared_version(path: Path) -> str:
+    """fmiVersion of the model description, read before fmpy parses it."""
+    from xml.etree import ElementTree as ET
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            root = ET.fromstring(z.read("modelDescription.xml"))
+    except ET.ParseError as err:
+        raise FmuError(f"{path}: modelDescription.xml is not well-formed XML: {err}") from None
+    return root.get("fmiVersion", "?")
+
+
 def check_fmu(path) -> object:
     """Return the fmpy ModelDescription of a usable co-simulation FMU, or raise FmuError."""
     from fmpy import read_model_description
@@ -50,14 +62,14 @@ def check_fmu(path) -> object:
     if path.is_dir():
         raise FmuError(f"{path}: is a folder, expected an .fmu file")
     names = _check_zip(path)
+    version = _declared_version(path)
+    if version not in SUPPORTED_FMI_VERSIONS:
+        raise FmuError(f"{path}: FMI {version} is not supported here "
+                       f"(supported: {', '.join(SUPPORTED_FMI_VERSIONS)})")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as err:  # fmpy raises plain Exceptions for parse errors
         raise FmuError(f"{path}: model description cannot be read: {err}") from None
-    version = md.fmiVersion
-    if version not in SUPPORTED_FMI_VERSIONS:
-        raise FmuError(f"{path}: FMI {version} is not supported here "
-                       f"(supported: {', '.join(SUPPORTED_FMI_VERSIONS)})")
     if md.coSimulation is None:
         kinds = "Model Exchange" if md.modelExchange is not None else "no"
         raise FmuError(f"{path}: has {kinds} interface but no Co-Simulation interface")

@@ -129,7 +129,7 @@ class Fmi2Slave:
 
     def describe_failure(self, what: str, status: int) -> str:
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
-        said = "; ".join(recent_messages.get(self.name, ()))
+        said = "; ".join(" ".join(m.split()) for m in recent_messages.get(self.name, ()))
         return f"{self.name}: {what} returned {label}" + (f" ({said})" if said else "")
 
     def _call(self, what, fname, *args):
