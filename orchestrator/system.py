@@ -5,6 +5,12 @@ module turns its objects into a flat :class:`SystemStructure` and checks the
 connections against the FMUs' model descriptions. A system reads from an
 ``.ssp`` archive, a bare ``.ssd`` file, or a folder holding
 ``SystemStructure.ssd``. Component sources are resolved relative to the SSD.
+
+Connections to and from the system's own connectors may be standard SSP
+connections, or sit in the annotation ``org.robocosim.system-connections``
+(same attributes, namespace ``urn:robocosim:ssp``): libcosim and ecos reject
+any connection without ``startElement``/``endElement``, and ignore
+annotations, so an SSD written that way runs unchanged in them too.
 """
 
 from __future__ import annotations
@@ -54,6 +60,23 @@ class SystemStructure:
         return [n for n, k in self.connectors.items() if k == "output"]
 
 
+ANNOTATION = "org.robocosim.system-connections"
+_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon", "rc": "urn:robocosim:ssp"}
+
+
+def _annotated_connections(xml: bytes) -> list[Connection]:
+    from lxml import etree
+
+    root = etree.fromstring(xml)
+    found = root.xpath(f"ssd:System/ssd:Annotations/ssc:Annotation[@type='{ANNOTATION}']"
+                       "//rc:Connection", namespaces=_NS)
+    return [Connection(Endpoint(c.get("startElement"), c.get("startConnector")),
+                       Endpoint(c.get("endElement"), c.get("endConnector")),
+                       float(c.get("factor", 1.0)), float(c.get("offset", 0.0)))
+            for c in found]
+
+
 def _ssd_archive(path: Path):
     """(file object fmpy can read as an .ssp, folder the sources are relative to, tmp)."""
     if path.is_dir():
@@ -76,6 +99,13 @@ def _ssd_archive(path: Path):
         z.writestr("SystemStructure.ssd", path.read_bytes())
     buffer.seek(0)
     return buffer, path.parent, None
+
+
+def _ssd_bytes(archive) -> bytes:
+    if hasattr(archive, "seek"):
+        archive.seek(0)
+    with zipfile.ZipFile(archive) as z:
+        return z.read("SystemStructure.ssd")
 
 
 def read_system(path) -> SystemStructure:
@@ -108,6 +138,7 @@ def read_system(path) -> SystemStructure:
         connections.append(Connection(
             Endpoint(c.startElement, c.startConnector), Endpoint(c.endElement, c.endConnector),
             factor=t.factor if t else 1.0, offset=t.offset if t else 0.0))
+    connections += _annotated_connections(_ssd_bytes(archive))
     return SystemStructure(path=path, name=system.name or path.stem, components=components,
                            connectors=connectors, connections=connections, _tmp=tmp)
 

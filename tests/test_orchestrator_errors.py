@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import SCENARIOS, write_ssd
-
 from robocosim.controllers import registry
 from robocosim.controllers.laws import TaskSpaceVoltageLaw
 from robocosim.orchestrator.cli import main
