@@ -66,12 +66,30 @@ def _run(args) -> int:
     if args.progress or (args.progress is None and sys.stderr.isatty()):
         observers.append(ProgressBar())
     result = run_scenario(scenario, observers, logging_on=not args.no_fmu_logging)
-    print_summary(result, compute_metrics(result), writer.files)
+    metrics = compute_metrics(result)
+    if args.reference:
+        metrics = _add_reference(scenario, result, out, metrics, writer)
+    print_summary(result, metrics, writer.files)
     if not result.completed:
         print(f"robocosim: run stopped: {result.stop_reason}; results up to "
               f"t = {result.stop_time_reached:.6g} s kept in {out}", file=sys.stderr)
         return EXIT_STOPPED
     return 0
+
+
+def _add_reference(scenario, result, out, metrics, writer):
+    """Run the monolithic reference; write reference.csv and cosim_error_mm."""
+    import json
+
+    from .outputs import write_csv
+    from .reference import cosim_error_mm, run_reference
+
+    reference = run_reference(scenario)
+    write_csv(out / "reference.csv", reference)
+    metrics["cosim_error_mm"] = cosim_error_mm(result.results, reference)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    writer.files.append(out / "reference.csv")
+    return metrics
 
 
 def _info(args) -> int:
@@ -94,7 +112,7 @@ def _validate(args) -> int:
 def _reproduce(args) -> int:
     from .reproduce import reproduce
 
-    return reproduce(Path(args.output_dir))
+    return reproduce(Path(args.output_dir), args.scenarios)
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -124,6 +142,9 @@ def make_parser() -> argparse.ArgumentParser:
                         "controller.parameter; repeatable")
     r.add_argument("--output-dir", type=Path, help="default: out/<scenario name>")
     r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--reference", action="store_true",
+                   help="also integrate the same closed loop monolithically (scipy) and "
+                        "report cosim_error_mm")
     r.add_argument("--progress", action="store_true", default=None)
     r.add_argument("--no-fmu-logging", action="store_true",
                    help="instantiate the FMUs with logging off (their errors may go unsaid)")
@@ -139,6 +160,8 @@ def make_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("reproduce", help="run every case of the paper's Section 5")
     rp.add_argument("--output-dir", default="out/reproduction")
+    rp.add_argument("--scenarios", type=Path, default=None,
+                    help="folder with the five scenario files (default: scenarios/)")
     rp.set_defaults(func=_reproduce)
     return p
 

@@ -38,7 +38,8 @@ def compute_metrics(result) -> dict:
         e = 1e3 * _norm(r, "x", "y", "x_d", "y_d")
         t = r["time"]
         mid = t[0] + 0.5 * (t[-1] - t[0])
-        m.update(max_task_error_mm=_max(e), rms_task_error_mm=_rms(e),
+        m.update(max_task_error_mm=_max(e), min_task_error_mm=float(np.nanmin(e)),
+                 rms_task_error_mm=_rms(e),
                  final_task_error_mm=float(e[-1]),
                  rms_task_error_first_half_mm=_rms(e[t <= mid]),
                  rms_task_error_second_half_mm=_rms(e[t > mid]))

@@ -9,7 +9,8 @@ UNITS = (("max_task_error_mm", "max task error", "mm"),
          ("max_voltage_V", "max |u|", "V"),
          ("max_current_A", "max |i|", "A"),
          ("max_current_error_A", "max |i - i_d|", "A"),
-         ("max_current_error_after_50ms_A", "max |i - i_d| after 50 ms", "A"))
+         ("max_current_error_after_50ms_A", "max |i - i_d| after 50 ms", "A"),
+         ("cosim_error_mm", "co-simulation error vs reference", "mm"))
 
 
 def print_summary(result, metrics: dict, files=(), stream=None) -> None:
