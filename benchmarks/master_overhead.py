@@ -6,8 +6,10 @@ Two small C FMUs (a lag and an integrator in a feedback loop, built here from
 benchmarks/c_fmus/ with gcc and the FMI headers fmpy ships) do almost no work
 per step, so each tool's time per step is its own overhead: getting, moving
 and setting the coupled values and calling doStep. Measured in one run:
-robocosim's Execution (Jacobi, with and without the time-series recorder),
-ecospy, libcosimpy and a naive fmpy loop; best of R repeats. ecospy needs
+robocosim's Execution (Jacobi; native stepper with and without the
+time-series recorder, native stepper returning to Python after every step as
+with a controller sampling every step, and the pure-Python stepper), ecospy,
+libcosimpy and a naive fmpy loop; best of R repeats. ecospy needs
 Debian's libtbb12 (``apt-get install libtbb12``); a peer that cannot load is
 reported as such.
 """
@@ -92,8 +94,13 @@ def best_of(repeat, fn):
     return min(times), value
 
 
-def time_robocosim(system, steps, repeat, record):
-    """Wall time of Execution.run per step (set-up is subtracted by the caller)."""
+def time_robocosim(system, steps, repeat, record, stepper="native", chunk=None):
+    """Wall time of Execution.run per step (set-up is subtracted by the caller).
+
+    ``chunk=1`` makes the native stepper return to Python after every step, as it
+    does when a controller samples at every step (the controller's own time is not
+    part of the master's cost, so no controller runs here).
+    """
     from robocosim.orchestrator.execution import Execution
     from robocosim.orchestrator.observers import TimeSeriesRecorder
     from robocosim.orchestrator.scenario import Scenario
@@ -101,7 +108,10 @@ def time_robocosim(system, steps, repeat, record):
     sc = Scenario(path=None, system=system, stop_time=steps * H, step_size=H)
     times = []
     for _ in range(repeat):
-        result = Execution(sc, [TimeSeriesRecorder()] if record else []).run()
+        ex = Execution(sc, [TimeSeriesRecorder()] if record else [], stepper=stepper)
+        if chunk:
+            ex.CHUNK = chunk
+        result = ex.run()
         assert result.completed, result.stop_reason
         times.append(result.wall_time)
     return min(times) / steps
@@ -195,10 +205,16 @@ def main(argv=None):
         setup = min(time_setup(system) for _ in range(3))
         report = {}
         for label, fn in (
-            ("robocosim (no recording)",
+            ("robocosim native (no recording)",
              lambda: time_robocosim(system, args.steps, args.repeat, False) - setup / args.steps),
-            ("robocosim (recording every step)",
+            ("robocosim native (recording)",
              lambda: time_robocosim(system, args.steps, args.repeat, True) - setup / args.steps),
+            ("robocosim native, Python every step",
+             lambda: time_robocosim(system, args.steps, args.repeat, True, chunk=1)
+             - setup / args.steps),
+            ("robocosim Python stepper (recording)",
+             lambda: time_robocosim(system, args.steps, args.repeat, True, "python")
+             - setup / args.steps),
             ("ecospy", lambda: time_ecospy(system, args.steps, args.repeat)),
             ("libcosimpy", lambda: time_libcosimpy(system, args.steps, args.repeat)),
             ("naive fmpy loop", lambda: time_naive_fmpy(system, args.steps, args.repeat)),

@@ -29,10 +29,15 @@ EXIT_USAGE, EXIT_STOPPED = 2, 1
 def _build(args) -> int:
     from robocosim.fmus.build import BuildError, build_all
 
+    from .native import build as build_native
+
     try:
         build_all(args.out, force=args.force, log=lambda m: print(m))
     except BuildError as err:
         raise RobocosimError(str(err)) from None
+    lib = build_native(force=args.force)
+    print(f"native stepper: {lib}" if lib else
+          "native stepper: not built (no C compiler); the Python stepper will be used")
     return 0
 
 
@@ -65,7 +70,8 @@ def _run(args) -> int:
     observers = [writer]
     if args.progress or (args.progress is None and sys.stderr.isatty()):
         observers.append(ProgressBar())
-    result = run_scenario(scenario, observers, logging_on=not args.no_fmu_logging)
+    result = run_scenario(scenario, observers, logging_on=not args.no_fmu_logging,
+                          stepper=args.stepper)
     metrics = compute_metrics(result)
     if args.reference:
         metrics = _add_reference(scenario, result, out, metrics, writer)
@@ -142,6 +148,9 @@ def make_parser() -> argparse.ArgumentParser:
                         "controller.parameter; repeatable")
     r.add_argument("--output-dir", type=Path, help="default: out/<scenario name>")
     r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--stepper", choices=["auto", "native", "python"], default="auto",
+                   help="native: the exchange loop in C (default when a C compiler is "
+                        "present); python: the pure-Python stepper; results are identical")
     r.add_argument("--reference", action="store_true",
                    help="also integrate the same closed loop monolithically (scipy) and "
                         "report cosim_error_mm")

@@ -44,8 +44,15 @@ class RunResult:
 class Execution:
     """One run of a scenario. ``run()`` returns a :class:`RunResult`."""
 
-    def __init__(self, scenario: Scenario, observers=(), logging_on: bool = True):
+    #: steps the native stepper runs between two calls into Python without a controller
+    CHUNK = 1000
+
+    def __init__(self, scenario: Scenario, observers=(), logging_on: bool = True,
+                 stepper: str = "auto"):
         scenario.check()
+        if stepper not in ("auto", "native", "python"):
+            raise ScenarioError(f"stepper '{stepper}' is not one of auto, native, python")
+        self.stepper_choice = stepper
         self.scenario = scenario
         self.observers = list(observers)
         self.logging_on = logging_on
@@ -62,6 +69,15 @@ class Execution:
         check_connections(self.system, {n: s.variables for n, s in self.slaves.items()})
         self.bus = SignalBus(self.system, self.slaves, sc.output_variables)
         self.algorithm = ALGORITHMS[sc.algorithm](self.bus, sc.order)
+        self.native = None
+        if self.stepper_choice != "python":
+            from .native import NativeStepper, load
+
+            lib = load()
+            if lib is None and self.stepper_choice == "native":
+                raise ScenarioError("the native stepper is not available (no C compiler?)")
+            if lib is not None:
+                self.native = NativeStepper(lib, self.bus, sc.algorithm, sc.order)
         if sc.controller:
             period = sc.step_size * sc.controller_decimation()
             try:
@@ -138,6 +154,13 @@ class Execution:
             raise
         for obs in self.observers:
             obs.simulation_initialized(self, n_steps)
+        native = self.native
+        if native is not None:
+            native.configure(t0, h)
+            recorders = [o for o in self.observers if getattr(o, "native_spec", None)]
+            if recorders:  # the stepper records the points inside its stretches itself
+                native.attach_recorder(recorders[0].native_spec)
+                recorders[0].native_records = True
         k, completed, reason = 0, False, "completed"
         decimation = sc.controller_decimation() if self.controller else 0
         step, observers = self.algorithm.step, self.observers
@@ -167,8 +190,20 @@ class Execution:
                 if k == n_steps:
                     completed = True
                     break
-                step(t, h)
-                k += 1
+                if native is None:
+                    step(t, h)
+                    k += 1
+                    continue
+                # the native stepper runs to the next controller sample (or a chunk)
+                chunk = min(decimation if controller is not None else self.CHUNK, n_steps - k)
+                done = native.run(k, chunk)
+                if done < chunk:
+                    k += done
+                    t = t0 + k * h
+                    after_step = native.failure.call in (0, 3)  # reading outputs of t_k+1
+                    message, instance = native.describe_failure(t0 + (k + after_step) * h)
+                    raise StepFailure(message, instance)
+                k += chunk
         except StepFailure as err:
             reason = str(err)
         except SimulationError as err:
@@ -212,12 +247,14 @@ class Execution:
         self.slaves.clear()
 
 
-def run_scenario(scenario: Scenario, observers=(), logging_on=True) -> RunResult:
+def run_scenario(scenario: Scenario, observers=(), logging_on=True,
+                 stepper: str = "auto") -> RunResult:
+    """Run with a time-series recorder (added unless given) and return the result."""
     from .observers import TimeSeriesRecorder
 
     if not any(isinstance(o, TimeSeriesRecorder) for o in observers):
         observers = [TimeSeriesRecorder(scenario.record_every), *observers]
-    return Execution(scenario, observers, logging_on).run()
+    return Execution(scenario, observers, logging_on, stepper).run()
 
 
 __all__ = ["Execution", "RobocosimError", "RunResult", "run_scenario"]

@@ -36,7 +36,12 @@ class TimeSeriesRecorder(Observer):
 
     def __init__(self, every: int = 1):
         self.every = int(every)
-        self._rows = 0
+        self.native_spec = None  # the layout the native stepper records into
+        self.native_records = False  # True: the native stepper writes every point but the last
+
+    @property
+    def _rows(self) -> int:
+        return self.native_spec.row if self.native_spec is not None else 0
 
     def simulation_initialized(self, execution, n_steps):
         bus = execution.bus
@@ -65,19 +70,36 @@ class TimeSeriesRecorder(Observer):
                 width += 1
         self._data = np.full((n_steps // self.every + 2, width), np.nan)
         self._n_steps = n_steps
-        self._rows = 0
+        self.native_spec = self._layout(width)
+        self.native_records = False
+
+    def _layout(self, width):
+        import ctypes
+
+        from .native import Recorder
+
+        groups = [np.ascontiguousarray(g) if not g.flags.c_contiguous else g
+                  for g in self._groups]
+        self._group_pointers = (ctypes.c_void_p * max(1, len(groups)))(
+            *[g.ctypes.data for g in groups])
+        self._group_sizes = (ctypes.c_long * max(1, len(groups)))(*[len(g) for g in groups])
+        return Recorder(data=self._data.ctypes.data, width=width, every=self.every, row=0,
+                        capacity=len(self._data), n_groups=len(groups),
+                        groups=ctypes.addressof(self._group_pointers),
+                        sizes=ctypes.addressof(self._group_sizes))
 
     def step_complete(self, k, t):
-        if k % self.every and k != self._n_steps:
+        if (k % self.every or self.native_records) and k != self._n_steps:
             return
-        row = self._data[self._rows]
+        spec = self.native_spec
+        row = self._data[spec.row]
         row[0] = t
         j = 1
         for g in self._groups:
             n = len(g)
             row[j:j + n] = g
             j += n
-        self._rows += 1
+        spec.row += 1
 
     def results(self) -> np.ndarray:
         data = self._data[: self._rows]

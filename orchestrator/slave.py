@@ -75,6 +75,7 @@ class Fmi2Slave:
 
         self.path = Path(path)
         self.name = instance_name
+        recent_messages.pop(instance_name, None)  # messages of an earlier instance of that name
         self.model_description = md = check_fmu(self.path)
         self.variables = {v.name: v for v in md.modelVariables}
         self.capabilities = md.coSimulation

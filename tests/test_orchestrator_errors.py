@@ -178,18 +178,19 @@ def _faulty_system(tmp_path, faulty_fmu):
                      connectors=[("u", "input"), ("y", "output")])
 
 
+@pytest.mark.parametrize("stepper", ["python", "native"])
 @pytest.mark.parametrize("mode, message", [
     (1, r"f: fmi2DoStep returned discard \(refusing the step on purpose\) at t = 0.05"),
     (2, r"f: non-finite output y at t = 0.051"),
     (3, r"f: fmi2DoStep returned fatal .*crash on purpose.* at t = 0.05"),
 ])
-def test_fmu_failure_stops_the_run_and_keeps_the_results(tmp_path, faulty_fmu, mode, message):
+def test_fmu_failure_stops_the_run_and_keeps_the_results(tmp_path, faulty_fmu, mode, message,
+                                                         stepper):
     sc = Scenario(path=None, system=_faulty_system(tmp_path, faulty_fmu), stop_time=0.1,
                   step_size=1e-3, start_values={"u": 2.0, "f.fail_time": 0.0505,
                                                 "f.fail_mode": mode})
-    r = run_scenario(sc)
+    r = run_scenario(sc, stepper=stepper)
     assert not r.completed
-    assert r.stop_reason == pytest.approx(r.stop_reason)  # a string
     import re
 
     assert re.search(message, r.stop_reason), r.stop_reason

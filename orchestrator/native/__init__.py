@@ -1,0 +1,161 @@
+"""The native stepper: ``stepper.c`` compiled once, driven through ctypes.
+
+:class:`NativeStepper` runs a stretch of communication steps in C between two
+controller samples; the plan (ports, transfers, recorder layout) comes from
+the same :class:`~robocosim.orchestrator.bus.SignalBus` the Python stepper
+uses, and the results are identical (a test checks it bit for bit). Built by
+``robocosim build`` (or on first use) with the system's C compiler; without
+one, the master uses the Python stepper.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import logging
+import shutil
+import subprocess
+from pathlib import Path
+
+log = logging.getLogger("robocosim")
+HERE = Path(__file__).resolve().parent
+SOURCE = HERE / "stepper.c"
+CALLS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep", "non-finite output")
+
+
+class _Port(ctypes.Structure):
+    _fields_ = [("comp", ctypes.c_void_p), ("get", ctypes.c_void_p), ("set", ctypes.c_void_p),
+                ("step", ctypes.c_void_p), ("out_vrs", ctypes.c_void_p),
+                ("out", ctypes.c_void_p), ("n_out", ctypes.c_long),
+                ("in_vrs", ctypes.c_void_p), ("inp", ctypes.c_void_p), ("n_in", ctypes.c_long),
+                ("tr_begin", ctypes.c_long), ("tr_end", ctypes.c_long)]
+
+
+class _Transfer(ctypes.Structure):
+    _fields_ = [("dst", ctypes.c_void_p), ("src", ctypes.c_void_p),
+                ("factor", ctypes.c_double), ("offset", ctypes.c_double)]
+
+
+class Recorder(ctypes.Structure):
+    _fields_ = [("data", ctypes.c_void_p), ("width", ctypes.c_long), ("every", ctypes.c_long),
+                ("row", ctypes.c_long), ("capacity", ctypes.c_long),
+                ("n_groups", ctypes.c_long), ("groups", ctypes.c_void_p),
+                ("sizes", ctypes.c_void_p)]
+
+
+class _Failure(ctypes.Structure):
+    _fields_ = [("port", ctypes.c_long), ("call", ctypes.c_int), ("status", ctypes.c_int)]
+
+
+class _Call(ctypes.Structure):
+    _fields_ = [("algorithm", ctypes.c_int), ("ports", ctypes.c_void_p), ("np", ctypes.c_long),
+                ("tr", ctypes.c_void_p), ("nt", ctypes.c_long), ("t0", ctypes.c_double),
+                ("h", ctypes.c_double), ("k0", ctypes.c_long), ("n", ctypes.c_long),
+                ("rec", ctypes.c_void_p), ("fail", ctypes.c_void_p)]
+
+
+def library_path() -> Path:
+    digest = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:12]
+    return HERE / "_build" / f"librcstepper-{digest}.so"
+
+
+def build(force: bool = False) -> Path | None:
+    """Compile the stepper (if needed); None when there is no C compiler."""
+    target = library_path()
+    if target.exists() and not force:
+        return target
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        return None
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_suffix(".part")
+    done = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-std=c99", "-ffp-contract=off",
+                           str(SOURCE), "-o", str(tmp), "-lm"], capture_output=True, text=True)
+    if done.returncode != 0:
+        log.warning("native stepper not built, using the Python stepper: %s", done.stderr)
+        return None
+    tmp.replace(target)
+    return target
+
+
+_LIB = None
+
+
+def load():
+    """The compiled stepper's rc_run, or None (then the Python stepper is used)."""
+    global _LIB
+    if _LIB is None:
+        path = build()
+        if path is None:
+            _LIB = False
+        else:
+            lib = ctypes.CDLL(str(path))
+            lib.rc_run_call.restype = ctypes.c_long
+            lib.rc_run_call.argtypes = [ctypes.c_void_p]
+            _LIB = lib
+    return _LIB or None
+
+
+def _addr(obj, index=0):
+    return ctypes.addressof(obj) + index * ctypes.sizeof(ctypes.c_double)
+
+
+class NativeStepper:
+    """Runs the algorithm `name` ('jacobi' or 'gauss-seidel') over the bus in C."""
+
+    def __init__(self, lib, bus, name: str, order=None):
+        self.lib = lib
+        self.algorithm = 0 if name == "jacobi" else 1
+        names = list(order) if (order and self.algorithm == 1) else list(bus.ports)
+        self.ports_py = [bus.ports[n] for n in names]
+        transfers = []
+        ports = (_Port * len(names))()
+        for i, p in enumerate(self.ports_py):
+            begin = len(transfers)
+            for dst, di, src, si, f, o in bus.transfers[p.name]:
+                transfers.append((_addr(dst, di), _addr(src, si), f, o))
+            c = ports[i]
+            c.comp = p.component
+            c.get, c.set, c.step = (ctypes.cast(fn, ctypes.c_void_p).value
+                                    for fn in (p.get, p.set, p.do_step))
+            c.out_vrs, c.out, c.n_out = ctypes.addressof(p.out_vrs), _addr(p.out_buf), p.n_out
+            c.in_vrs, c.inp, c.n_in = ctypes.addressof(p.in_vrs), _addr(p.in_buf), p.n_in
+            c.tr_begin, c.tr_end = begin, len(transfers)
+        self.ports = ports
+        self.transfers = (_Transfer * max(1, len(transfers)))(*transfers)
+        self.n_transfers = len(transfers)
+        self.failure = _Failure()
+        self.recorder = None
+        self.call = _Call(algorithm=self.algorithm, ports=ctypes.addressof(ports),
+                          np=len(names), tr=ctypes.addressof(self.transfers),
+                          nt=len(transfers), fail=ctypes.addressof(self.failure))
+        self._call_ptr = ctypes.addressof(self.call)
+        self._run = lib.rc_run_call
+
+    def attach_recorder(self, spec: Recorder | None):
+        """Record into `spec` (a TimeSeriesRecorder's layout) at each point before its step."""
+        self.recorder = spec
+        self.call.rec = ctypes.addressof(spec) if spec is not None else None
+
+    def configure(self, t0: float, h: float):
+        self.call.t0, self.call.h = t0, h
+
+    def run(self, k0: int, n: int) -> int:
+        """Steps k0 .. k0 + n - 1; returns how many completed."""
+        call = self.call
+        call.k0 = k0
+        call.n = n
+        return self._run(self._call_ptr)
+
+    def describe_failure(self, t: float) -> tuple[str, str]:
+        """(message, instance) of the failure the last run() stopped on."""
+        p = self.ports_py[self.failure.port]
+        call = CALLS[self.failure.call]
+        if self.failure.call == 3:
+            import math
+
+            bad = [n for n, v in zip(p.out_names, p.out_buf) if not math.isfinite(v)]
+            return f"{p.name}: non-finite output {', '.join(bad)} at t = {t:.10g} s", p.name
+        p.slave.note_status(self.failure.status)
+        return (f"{p.slave.describe_failure(call, self.failure.status)} at t = {t:.10g} s",
+                p.name)
