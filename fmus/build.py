@@ -28,6 +28,8 @@ DIGEST_ENTRY = "resources/robocosim_source_digest.txt"
 
 #: FMU name -> slave script in this folder
 SOURCES = {"Motor": "motor_fmu.py", "TwoLinkArm": "arm_fmu.py"}
+#: C FMUs: name -> (model header, model description), compiled by fmus/cfmu.py
+C_SOURCES = {"VendorMotor": ("vendor_motor/vendor_motor.h", "vendor_motor/modelDescription.xml")}
 
 
 class BuildError(RuntimeError):
@@ -58,6 +60,12 @@ def _bundle_files(script: str) -> list[tuple[str, Path]]:
 def source_digest(name: str) -> str:
     import pythonfmu
 
+    if name in C_SOURCES:
+        h = hashlib.sha256(b"c")
+        for path in (*(HERE / f for f in C_SOURCES[name]), HERE / "c" / "fmi2_cs_skeleton.c",
+                     HERE / "cfmu.py"):
+            h.update(path.read_bytes())
+        return h.hexdigest()
     h = hashlib.sha256(pythonfmu.__version__.encode())
     for arcname, path in _bundle_files(SOURCES[name]) + [("build", HERE / "build.py"),
                                                           ("units", HERE / "units.py")]:
@@ -78,7 +86,8 @@ def build_all(out_dir: Path | None = None, force: bool = False, log=print) -> di
     """Build (or keep, when up to date) every FMU; returns name -> path."""
     out_dir = Path(out_dir) if out_dir else default_build_dir()
     out_dir.mkdir(parents=True, exist_ok=True)
-    return {name: build_fmu(name, out_dir, force=force, log=log) for name in SOURCES}
+    return {name: build_fmu(name, out_dir, force=force, log=log) for name in (*SOURCES,
+                                                                              *C_SOURCES)}
 
 
 def build_fmu(name: str, out_dir: Path, force: bool = False, log=print) -> Path:
@@ -87,6 +96,31 @@ def build_fmu(name: str, out_dir: Path, force: bool = False, log=print) -> Path:
     if not force and target.is_file() and built_digest(target) == digest:
         log(f"{target}: up to date")
         return target
+    if name in C_SOURCES:
+        _build_c(name, target, digest)
+    else:
+        _build_python(name, target, digest)
+    problems = validate(target)
+    if problems:
+        raise BuildError(f"{target}: fmpy validate found {len(problems)} problem(s): "
+                         + "; ".join(problems))
+    log(f"{target}: built and validated")
+    return target
+
+
+def _build_c(name: str, target: Path, digest: str) -> None:
+    from .cfmu import CompileError, build_c_fmu
+
+    header, description = (HERE / f for f in C_SOURCES[name])
+    try:
+        build_c_fmu(header, description.read_text(), name, target)
+    except CompileError as err:
+        raise BuildError(f"{target}: {err}") from None
+    with zipfile.ZipFile(target, "a") as z:
+        z.writestr(DIGEST_ENTRY, digest + "\n")
+
+
+def _build_python(name: str, target: Path, digest: str) -> None:
     with tempfile.TemporaryDirectory(prefix="robocosim_build_") as tmp:
         stage, raw = Path(tmp) / "stage", Path(tmp) / "raw"
         for arcname, src in _bundle_files(SOURCES[name]):
@@ -98,12 +132,6 @@ def build_fmu(name: str, out_dir: Path, force: bool = False, log=print) -> Path:
             (_models_dir() / "__init__.py").read_text())
         raw_fmu = _run_pythonfmu(stage / SOURCES[name], stage / BUNDLE, raw)
         _finish(raw_fmu, target, digest)
-    problems = validate(target)
-    if problems:
-        raise BuildError(f"{target}: fmpy validate found {len(problems)} problem(s): "
-                         + "; ".join(problems))
-    log(f"{target}: built and validated")
-    return target
 
 
 def _run_pythonfmu(script: Path, bundle: Path, dest: Path) -> Path:

@@ -115,6 +115,19 @@ def _validate(args) -> int:
     return min(len(problems), 125)
 
 
+def _check(args) -> int:
+    from .fitting import compatibility_report, fit_system
+    from .scenario import load_scenario
+    from .system import read_system
+
+    scenario = load_scenario(args.scenario)
+    system = read_system(scenario.system)
+    fit = fit_system(system, scenario.replace, scenario.ports, Path("/"))
+    report, problems = compatibility_report(scenario, system, fit)
+    print(report)
+    return min(len(problems), 125)
+
+
 def _reproduce(args) -> int:
     from .reproduce import reproduce
 
@@ -166,6 +179,11 @@ def make_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check an FMU or SSP system; exit code = problems")
     v.add_argument("file")
     v.set_defaults(func=_validate)
+
+    c = sub.add_parser("check", help="compatibility report of a scenario's FMUs, before a run "
+                                     "(exit code = number of problems)")
+    c.add_argument("scenario", type=Path)
+    c.set_defaults(func=_check)
 
     rp = sub.add_parser("reproduce", help="run every case of the paper's Section 5")
     rp.add_argument("--output-dir", default="out/reproduction")

@@ -14,6 +14,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from robocosim.controllers import make_controller
@@ -64,6 +65,8 @@ class Execution:
     def _instantiate(self):
         sc = self.scenario
         self.system = read_system(sc.system)
+        if sc.replace or sc.ports:
+            self.system = fit_or_refuse(sc, self.system)
         for name, path in self.system.components.items():
             self.slaves[name] = Fmi2Slave(path, name, logging_on=self.logging_on)
         check_connections(self.system, {n: s.variables for n, s in self.slaves.items()})
@@ -245,6 +248,19 @@ class Execution:
             except Exception as err:
                 log.warning("%s: free failed: %s", s.name, err)
         self.slaves.clear()
+
+
+def fit_or_refuse(scenario: Scenario, system):
+    """The system with the scenario's replacements; refuses a misfit with the report."""
+    from .fitting import compatibility_report, fit_system
+
+    fit = fit_system(system, scenario.replace, scenario.ports, Path("/"))
+    report, problems = compatibility_report(scenario, system, fit)
+    if problems:
+        log.error("%s", report)
+        raise ScenarioError(f"{scenario.path or 'scenario'}: the replaced FMU does not fit: "
+                            + "; ".join(problems))
+    return fit.system
 
 
 def run_scenario(scenario: Scenario, observers=(), logging_on=True,

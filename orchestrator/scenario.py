@@ -26,6 +26,12 @@ link_lengths = [0.75, 0.75]           # true lengths, for the task-space laws
 [output]
 variables = ["arm.energy"]            # extra FMU outputs to record
 record_every = 1                      # record every n-th communication step
+
+[replace]                             # swap a component's FMU (a vendor's), no code
+motor = "../fmus/build/VendorMotor.fmu"
+
+[ports]                               # SSD connector -> the new FMU's variable
+"motor.u1" = "V_a1"
 ```
 
 Every key is checked: an unknown key or a wrong type is an error naming the
@@ -44,13 +50,16 @@ from .errors import ScenarioError
 from .slave import close_matches
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
+COUPLINGS = ("zoh", "extrapolate", "input-derivatives")
 
 # section -> key -> accepted types
 SCHEMA = {
     "": {"name": str, "description": str, "system": str, "simulation": dict,
-         "controller": dict, "initial_state": dict, "start_values": dict, "output": dict},
+         "controller": dict, "initial_state": dict, "start_values": dict, "output": dict,
+         "replace": dict, "ports": dict},
     "simulation": {"start_time": (int, float), "stop_time": (int, float),
-                   "step_size": (int, float), "algorithm": str, "order": list},
+                   "step_size": (int, float), "algorithm": str, "order": list,
+                   "coupling": str, "step_rejection": bool},
     "controller": {"name": str, "period": (int, float), "parameters": dict},
     "initial_state": {"from_controller": bool, "link_lengths": list},
     "output": {"variables": list, "record_every": int},
@@ -76,6 +85,10 @@ class Scenario:
     start_values: dict = field(default_factory=dict)
     output_variables: list[str] = field(default_factory=list)
     record_every: int = 1
+    replace: dict = field(default_factory=dict)  # instance -> FMU path (relative to file)
+    ports: dict = field(default_factory=dict)  # "instance.connector" -> variable
+    coupling: str = "zoh"
+    step_rejection: bool = False
 
     def copy(self, **changes) -> Scenario:
         new = copy.deepcopy(self)
@@ -97,6 +110,10 @@ class Scenario:
             raise ScenarioError(f"{where}: algorithm '{self.algorithm}' is not one of "
                                 f"{', '.join(ALGORITHMS)}" + close_matches(self.algorithm,
                                                                           ALGORITHMS))
+        if self.coupling not in COUPLINGS:
+            raise ScenarioError(f"{where}: coupling '{self.coupling}' is not one of "
+                                f"{', '.join(COUPLINGS)}" + close_matches(self.coupling,
+                                                                         COUPLINGS))
         if self.record_every < 1:
             raise ScenarioError(f"{where}: record_every = {self.record_every} must be >= 1")
         if self.controller is not None:
@@ -179,6 +196,11 @@ def load_scenario(path) -> Scenario:
     init, out = data.get("initial_state", {}), data.get("output", {})
     if ctl and "name" not in ctl:
         raise ScenarioError(f"{path}{_line_of(text, 'controller')}: [controller] needs a name")
+    for section in ("replace", "ports"):
+        for key, value in data.get(section, {}).items():
+            if not isinstance(value, str):
+                raise ScenarioError(f"{path}{_line_of(text, key)}: [{section}] '{key}' must be "
+                                    f"a string, got {value!r}")
     for key, value in data.get("start_values", {}).items():
         if not isinstance(value, (int, float, bool)):
             raise ScenarioError(f"{path}{_line_of(text, key)}: start value '{key}' must be a "
@@ -205,6 +227,10 @@ def load_scenario(path) -> Scenario:
         start_values=dict(data.get("start_values", {})),
         output_variables=list(out.get("variables", [])),
         record_every=int(out.get("record_every", 1)),
+        replace={k: str((path.parent / v).resolve()) for k, v in data.get("replace", {}).items()},
+        ports=dict(data.get("ports", {})),
+        coupling=sim.get("coupling", "zoh"),
+        step_rejection=sim.get("step_rejection", False),
     )
     scenario.check()
     return scenario

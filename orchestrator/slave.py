@@ -56,6 +56,7 @@ def _make_callbacks():
 
 
 _CALLBACKS = None  # created on first use, kept alive for the process
+_ONCE_PER_PROCESS: dict[str, str] = {}  # guid -> live instance, canBeInstantiatedOnlyOnce...
 
 
 def close_matches(name: str, candidates) -> str:
@@ -79,6 +80,12 @@ class Fmi2Slave:
         self.model_description = md = check_fmu(self.path)
         self.variables = {v.name: v for v in md.modelVariables}
         self.capabilities = md.coSimulation
+        if md.coSimulation.canBeInstantiatedOnlyOncePerProcess:
+            if md.guid in _ONCE_PER_PROCESS:
+                raise FmuError(f"{self.path}: can be instantiated only once per process, and "
+                               f"instance '{_ONCE_PER_PROCESS[md.guid]}' is alive; "
+                               f"'{instance_name}' cannot be made")
+            _ONCE_PER_PROCESS[md.guid] = instance_name
         self._unzip_dir = extract(str(self.path))
         try:
             self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip_dir,
@@ -89,6 +96,7 @@ class Fmi2Slave:
             self._fmu.instantiate(callbacks=_CALLBACKS, loggingOn=logging_on)
         except Exception as err:
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            _ONCE_PER_PROCESS.pop(md.guid, None)
             raise FmuError(f"{self.path}: cannot instantiate '{instance_name}': {err}") from None
         f = self._fmu._functions
         self.component = self._fmu.component
@@ -208,3 +216,5 @@ class Fmi2Slave:
                 self._fmu.freeInstance()
         finally:
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            if _ONCE_PER_PROCESS.get(self.model_description.guid) == self.name:
+                del _ONCE_PER_PROCESS[self.model_description.guid]

@@ -51,6 +51,8 @@ class SystemStructure:
     components: dict[str, Path]  # instance name -> FMU file
     connectors: dict[str, str]  # system connector -> kind (input, output, parameter)
     connections: list[Connection] = field(default_factory=list)
+    #: (element or None, connector) -> unit the SSD declares for it (ssc:Real unit)
+    connector_units: dict = field(default_factory=dict)
     _tmp: object = None  # keeps an extracted .ssp alive
 
     def inputs_of_system(self):
@@ -65,10 +67,20 @@ _NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
        "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon", "rc": "urn:robocosim:ssp"}
 
 
-def _annotated_connections(xml: bytes) -> list[Connection]:
-    from lxml import etree
+def _connector_units(root) -> dict:
+    units = {}
+    for c in root.xpath("ssd:System/ssd:Connectors/ssd:Connector", namespaces=_NS):
+        real = c.find("ssc:Real", _NS)
+        units[(None, c.get("name"))] = real.get("unit") if real is not None else None
+    for comp in root.xpath("ssd:System/ssd:Elements/ssd:Component", namespaces=_NS):
+        for c in comp.xpath("ssd:Connectors/ssd:Connector", namespaces=_NS):
+            real = c.find("ssc:Real", _NS)
+            units[(comp.get("name"), c.get("name"))] = (real.get("unit") if real is not None
+                                                        else None)
+    return units
 
-    root = etree.fromstring(xml)
+
+def _annotated_connections(root) -> list[Connection]:
     found = root.xpath(f"ssd:System/ssd:Annotations/ssc:Annotation[@type='{ANNOTATION}']"
                        "//rc:Connection", namespaces=_NS)
     return [Connection(Endpoint(c.get("startElement"), c.get("startConnector")),
@@ -138,9 +150,13 @@ def read_system(path) -> SystemStructure:
         connections.append(Connection(
             Endpoint(c.startElement, c.startConnector), Endpoint(c.endElement, c.endConnector),
             factor=t.factor if t else 1.0, offset=t.offset if t else 0.0))
-    connections += _annotated_connections(_ssd_bytes(archive))
+    from lxml import etree
+
+    root = etree.fromstring(_ssd_bytes(archive))
+    connections += _annotated_connections(root)
     return SystemStructure(path=path, name=system.name or path.stem, components=components,
-                           connectors=connectors, connections=connections, _tmp=tmp)
+                           connectors=connectors, connections=connections,
+                           connector_units=_connector_units(root), _tmp=tmp)
 
 
 def check_connections(system: SystemStructure, variables: dict[str, dict]) -> None:
