@@ -66,7 +66,8 @@ def test_check_reports_ports_units_conversions_and_flags(fmus, capsys):
 def test_renamed_port_that_is_not_mapped_is_named_with_close_names(fmus, tmp_path):
     f = _scenario_with(tmp_path, lambda t: t.replace('"motor.u1" = "V_a1"\n', ""))
     with pytest.raises(ScenarioError, match=r"motor.u1: VendorMotor.fmu has no variable 'u1' "
-                                            r"\(map it in \[ports\]\) \(its inputs: V_a1, V_a2, n_1, n_2\)"):
+                                            r"\(map it in \[ports\]\) "
+                                            r"\(its inputs: V_a1, V_a2, n_1, n_2\)"):
         run_scenario(load_scenario(f))
     assert main(["check", str(f)]) == 1
 
