@@ -92,3 +92,120 @@ class GaussSeidelAlgorithm:
 
 
 ALGORITHMS = {cls.name: cls for cls in (JacobiAlgorithm, GaussSeidelAlgorithm)}
+
+
+class RefinedJacobiAlgorithm:
+    """Jacobi with better coupling, for the communication-step study.
+
+    ``coupling``:
+    - ``"zoh"``: the value at t_k held over the step (as :class:`JacobiAlgorithm`);
+    - ``"extrapolate"``: the linear extrapolation of the last two exchanges to the
+      middle of the step, y_k + (y_k - y_{k-1}) / 2, held over the step;
+    - ``"input-derivatives"``: y_k with its slope (y_k - y_{k-1}) / h given through
+      ``fmi2SetRealInputDerivatives`` to FMUs that declare ``canInterpolateInputs``
+      (the others get the value held).
+    ``step_rejection``: each step starts from saved FMU states; a step on which an
+    FMU returns discard or error, an output turns non-finite, or a coupled output
+    changes by more than ``max_change`` x (1 + |value|), is undone and done again
+    as two half steps (to ``max_depth`` halvings). ``rejected`` counts them.
+    """
+
+    name = "refined-jacobi"
+
+    def __init__(self, bus: SignalBus, coupling: str = "zoh", step_rejection: bool = False,
+                 max_change: float = float("inf"), max_depth: int = 4):
+        import ctypes
+
+        self.ports = list(bus.ports.values())
+        self.transfers = [tr for p in self.ports for tr in bus.transfers[p.name]]
+        self.coupling, self.step_rejection = coupling, step_rejection
+        self.max_change, self.max_depth = max_change, max_depth
+        self.rejected = 0
+        self.previous = None  # source values of the last exchange
+        self.derivative_ports = []
+        if coupling == "input-derivatives":
+            for p in self.ports:
+                if not p.slave.capabilities.canInterpolateInputs:
+                    continue
+                slots = [(j, di) for j, (dst, di, *_rest) in enumerate(self.transfers)
+                         if dst is p.in_buf]
+                if not slots:
+                    continue
+                n = len(slots)
+                vrs = (ctypes.c_uint * n)(*[p.in_vrs[di] for _, di in slots])
+                order = (ctypes.c_int * n)(*([1] * n))
+                values = (ctypes.c_double * n)()
+                fn = p.slave._fmu._functions["fmi2SetRealInputDerivatives"]
+                self.derivative_ports.append((p, [j for j, _ in slots], vrs, order, values, fn))
+
+    def _exchange(self, h):
+        sources = [src[si] for _, _, src, si, _, _ in self.transfers]
+        prev = self.previous if self.previous is not None else sources
+        for (dst, di, _src, _si, f, o), y, y0 in zip(self.transfers, sources, prev):
+            if self.coupling == "extrapolate":
+                y = y + 0.5 * (y - y0)
+            dst[di] = y * f + o
+        for p, idx, vrs, order, values, fn in self.derivative_ports:
+            for m, j in enumerate(idx):
+                f = self.transfers[j][4]
+                values[m] = f * (sources[j] - prev[j]) / h
+        self.previous = sources
+
+    def _attempt(self, t, h) -> str | None:
+        """One plain Jacobi step from the current bus; the reason it must be undone, or None."""
+        self._exchange(h)
+        for p in self.ports:
+            if p.n_in:
+                status = p.set(p.component, p.in_vrs, p.n_in, p.in_buf)
+                if status > 1:
+                    _fail(p, "fmi2SetReal", status, t)
+        for p, _idx, vrs, order, values, fn in self.derivative_ports:
+            status = fn(p.component, vrs, len(values), order, values)
+            if status > 1:
+                _fail(p, "fmi2SetRealInputDerivatives", status, t)
+        before = ([list(p.out_buf) for p in self.ports]
+                  if self.step_rejection and self.max_change < float("inf") else None)
+        for p in self.ports:
+            status = p.do_step(p.component, t, h, 1)
+            if status in (2, 3) and self.step_rejection:  # discard, error: try smaller
+                return f"{p.name}: fmi2DoStep returned status {status}"
+            if status > 1:
+                _fail(p, "fmi2DoStep", status, t)
+        for p in self.ports:
+            try:
+                read_outputs(p, t + h)
+            except StepFailure:
+                if not self.step_rejection:
+                    raise
+                return f"{p.name}: non-finite output"
+        if before is not None:
+            for p, old in zip(self.ports, before):
+                for y0, y1 in zip(old, p.out_buf):
+                    if abs(y1 - y0) > self.max_change * (1.0 + abs(y0)):
+                        return f"{p.name}: output jumped from {y0:.4g} to {y1:.4g}"
+        return None
+
+    def step(self, t: float, h: float, depth: int = 0) -> None:
+        if not self.step_rejection:
+            self._attempt(t, h)
+            return
+        states = [p.slave.get_state() for p in self.ports]
+        saved_outputs = [list(p.out_buf) for p in self.ports]
+        saved_previous = self.previous
+        try:
+            reason = self._attempt(t, h)
+            if reason is None:
+                return
+            if depth >= self.max_depth:
+                raise StepFailure(f"step rejected {depth} times down to h = {h:.3g} s: {reason} "
+                                  f"at t = {t:.10g} s", reason.split(":")[0])
+            self.rejected += 1
+            for p, s, out in zip(self.ports, states, saved_outputs):
+                p.slave.set_state(s)
+                p.out_buf[:] = out
+            self.previous = saved_previous
+            self.step(t, h / 2, depth + 1)
+            self.step(t + h / 2, h / 2, depth + 1)
+        finally:
+            for p, s in zip(self.ports, states):
+                p.slave.free_state(s)

@@ -40,6 +40,7 @@ class RunResult:
     wall_time: float
     controller: dict | None = None
     initial_state: dict = field(default_factory=dict)
+    rejected_steps: int = 0
 
 
 class Execution:
@@ -70,10 +71,28 @@ class Execution:
         for name, path in self.system.components.items():
             self.slaves[name] = Fmi2Slave(path, name, logging_on=self.logging_on)
         check_connections(self.system, {n: s.variables for n, s in self.slaves.items()})
+        from .fitting import check_capabilities
+
+        problems = check_capabilities(sc, {n: s.model_description for n, s in self.slaves.items()})
+        if problems:
+            raise ScenarioError(f"{sc.path or 'scenario'}: " + "; ".join(problems))
         self.bus = SignalBus(self.system, self.slaves, sc.output_variables)
-        self.algorithm = ALGORITHMS[sc.algorithm](self.bus, sc.order)
+        refined = sc.coupling != "zoh" or sc.step_rejection
+        if refined:
+            if sc.algorithm != "jacobi":
+                raise ScenarioError(f"{sc.path or 'scenario'}: coupling '{sc.coupling}' and "
+                                    "step_rejection are available with the jacobi algorithm")
+            from .algorithm import RefinedJacobiAlgorithm
+
+            self.algorithm = RefinedJacobiAlgorithm(self.bus, sc.coupling, sc.step_rejection,
+                                                    sc.rejection_max_change)
+        else:
+            self.algorithm = ALGORITHMS[sc.algorithm](self.bus, sc.order)
         self.native = None
-        if self.stepper_choice != "python":
+        if self.stepper_choice == "native" and refined:
+            raise ScenarioError("the native stepper runs zero-order-hold coupling without "
+                                "step rejection; use --stepper python")
+        if self.stepper_choice != "python" and not refined:
             from .native import NativeStepper, load
 
             lib = load()
@@ -220,7 +239,8 @@ class Execution:
             scenario=sc, results=self._collect(), completed=completed, stop_reason=reason,
             stop_time_reached=t0 + k * h if completed else t, steps=k, wall_time=wall,
             controller=self.controller.describe() if self.controller else None,
-            initial_state=self.initial_state)
+            initial_state=self.initial_state,
+            rejected_steps=getattr(self.algorithm, "rejected", 0))
         if not completed:
             log.error("run stopped: %s", reason)
         for obs in observers:

@@ -154,21 +154,36 @@ def _convert(c: Connection, renamed: dict) -> Connection:
     return Connection(start, end, factor, offset)
 
 
-def capability_rows(md, scenario) -> list[tuple[str, object, str, str | None]]:
-    """(flag, value, what it is used for, problem or None) for one FMU."""
+def capability_rows(md, scenario, any_interpolates=True):
+    """(flag, value, what it is used for, problem or None, note or None) for one FMU.
+
+    Step rejection needs every FMU's state; input derivatives go to the FMUs that can
+    interpolate (the others get held values), so they are refused only when none can.
+    """
     cs = md.coSimulation
     rows = []
-    needs = {"canGetAndSetFMUstate": getattr(scenario, "step_rejection", False),
-             "canInterpolateInputs": getattr(scenario, "coupling", "zoh")
-             == "input-derivatives"}
+    wants_derivatives = getattr(scenario, "coupling", "zoh") == "input-derivatives"
     for flag, use in FLAG_USES.items():
         value = getattr(cs, flag, None)
-        problem = None
-        if needs.get(flag) and not value:
-            problem = (f"{cs.modelIdentifier}: {flag} is false, but the scenario asks for "
-                       f"{use}")
-        rows.append((flag, value, use, problem))
+        problem = note = None
+        if flag == "canGetAndSetFMUstate" and getattr(scenario, "step_rejection", False) \
+                and not value:
+            problem = f"{cs.modelIdentifier}: {flag} is false, but the scenario asks for {use}"
+        if flag == "canInterpolateInputs" and wants_derivatives and not value:
+            if any_interpolates:
+                note = "gets its inputs held (zero-order hold)"
+            else:
+                problem = (f"{cs.modelIdentifier}: {flag} is false (no FMU of the system can "
+                           f"interpolate inputs), but the scenario asks for {use}")
+        rows.append((flag, value, use, problem, note))
     return rows
+
+
+def check_capabilities(scenario, model_descriptions: dict) -> list[str]:
+    """Problems with what the scenario asks of the FMUs' capability flags."""
+    any_interp = any(md.coSimulation.canInterpolateInputs for md in model_descriptions.values())
+    return [row[3] for md in model_descriptions.values()
+            for row in capability_rows(md, scenario, any_interp) if row[3]]
 
 
 def compatibility_report(scenario, system: SystemStructure, fit: Fit) -> tuple[str, list[str]]:
@@ -177,23 +192,27 @@ def compatibility_report(scenario, system: SystemStructure, fit: Fit) -> tuple[s
 
     problems = list(fit.problems)
     lines = [f"scenario {scenario.path or scenario.name}: system {system.path}"]
+    mds = {}
     for inst, path in fit.system.components.items():
-        md = fit.fmus.get(inst)
+        try:
+            mds[inst] = fit.fmus.get(inst) or read_model_description(str(path))
+        except Exception as err:
+            problems.append(f"{inst}: {path}: {err}")
+    any_interp = any(md.coSimulation.canInterpolateInputs for md in mds.values())
+    for inst, path in fit.system.components.items():
+        md = mds.get(inst)
         if md is None:
-            try:
-                md = read_model_description(str(path))
-            except Exception as err:
-                problems.append(f"{inst}: {path}: {err}")
-                continue
+            continue
         platforms = sorted({p.split("/")[1] for p in _names(path)
                             if p.startswith("binaries/") and p.count("/") >= 2})
         tag = " (replaced)" if inst in fit.fmus else ""
         lines.append(f"{inst}{tag}: {path.name}, FMI {md.fmiVersion} "
                      f"{'co-simulation' if md.coSimulation else 'model exchange only'}, "
                      f"platforms {', '.join(platforms) or 'none'}")
-        for flag, value, use, problem in capability_rows(md, scenario):
+        for flag, value, use, problem, note in capability_rows(md, scenario, any_interp):
             lines.append(f"    {flag:<40} {str(value):<6} {use}"
-                         + (f"  <-- {problem}" if problem else ""))
+                         + (f"  <-- {problem}" if problem else "")
+                         + (f"  (note: {note})" if note else ""))
             if problem:
                 problems.append(problem)
     if fit.rows:

@@ -60,6 +60,7 @@ def compute_metrics(result) -> dict:
         m["max_current_error_A"] = m["max_current_error_after_50ms_A"] = None
     m.update(completed=bool(result.completed), stop_reason=result.stop_reason,
              stop_time_reached_s=float(result.stop_time_reached), steps=int(result.steps),
-             wall_time_s=float(result.wall_time))
+             wall_time_s=float(result.wall_time),
+             rejected_steps=int(getattr(result, "rejected_steps", 0)))
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
             for k, v in m.items()}

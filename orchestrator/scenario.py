@@ -10,6 +10,9 @@ stop_time = 2.0
 step_size = 1e-4                      # communication step [s]
 algorithm = "jacobi"                  # or "gauss-seidel"
 order = ["motor", "arm"]              # Gauss-Seidel order (default: SSD order)
+coupling = "zoh"                      # or "extrapolate", "input-derivatives" (jacobi)
+step_rejection = false                # undo and halve a failing step (needs FMU state)
+rejection_max_change = 10.0           # also reject when an output jumps by 10 x (1 + |y|)
 
 [controller]
 name = "task_space"                   # see robocosim.controllers
@@ -59,7 +62,8 @@ SCHEMA = {
          "replace": dict, "ports": dict},
     "simulation": {"start_time": (int, float), "stop_time": (int, float),
                    "step_size": (int, float), "algorithm": str, "order": list,
-                   "coupling": str, "step_rejection": bool},
+                   "coupling": str, "step_rejection": bool,
+                   "rejection_max_change": (int, float)},
     "controller": {"name": str, "period": (int, float), "parameters": dict},
     "initial_state": {"from_controller": bool, "link_lengths": list},
     "output": {"variables": list, "record_every": int},
@@ -89,6 +93,7 @@ class Scenario:
     ports: dict = field(default_factory=dict)  # "instance.connector" -> variable
     coupling: str = "zoh"
     step_rejection: bool = False
+    rejection_max_change: float = float("inf")  # relative jump of an output that rejects
 
     def copy(self, **changes) -> Scenario:
         new = copy.deepcopy(self)
@@ -231,6 +236,7 @@ def load_scenario(path) -> Scenario:
         ports=dict(data.get("ports", {})),
         coupling=sim.get("coupling", "zoh"),
         step_rejection=sim.get("step_rejection", False),
+        rejection_max_change=float(sim.get("rejection_max_change", float("inf"))),
     )
     scenario.check()
     return scenario

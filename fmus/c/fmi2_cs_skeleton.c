@@ -6,6 +6,9 @@
  *   static int model_check(const double *r, char *msg, size_t n)   0 = parameters valid
  *   static int model_init(double *r)                               after initialization
  *   static int model_step(double *r, double t, double h, char *msg, size_t n)  0 = ok
+ * and may define HAS_INPUT_DERIVATIVES: then fmi2SetRealInputDerivatives (order 1) stores
+ * d/dt of inputs in the array der[N_REAL] the model reads as `model_der`, reset to zero
+ * after each step (FMI 2.0: derivatives apply to the next step only).
  * Used by robocosim for the vendor-style motor FMU and the benchmark FMUs.
  */
 #include <math.h>
@@ -16,10 +19,13 @@
 
 #include "fmi2Functions.h"
 
+static double model_der[4096]; /* input derivatives of the instance being stepped */
+
 #include MODEL_FILE
 
 typedef struct {
     double r[N_REAL];
+    double der[N_REAL];
     fmi2CallbackFunctions cb;
     char name[256];
     int logging;
@@ -129,13 +135,33 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean nsp) 
     Instance *x = (Instance *)c;
     char msg[256] = "";
     (void)nsp;
+    int rc;
     if (x->failed) return fmi2Error;
-    if (model_step(x->r, t, h, msg, sizeof msg) != 0) {
+    memcpy(model_der, x->der, sizeof x->der);
+    rc = model_step(x->r, t, h, msg, sizeof msg);
+    memset(x->der, 0, sizeof x->der);
+    if (rc != 0) {
         x->failed = 1;
         logmsg(x, fmi2Error, "logStatusError", "%s", msg);
         return fmi2Error;
     }
     return fmi2OK;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], const fmi2Real v[]) {
+#ifdef HAS_INPUT_DERIVATIVES
+    Instance *x = (Instance *)c;
+    size_t k;
+    for (k = 0; k < n; k++) {
+        if (vr[k] >= N_REAL || order[k] != 1 || !isfinite(v[k])) return fmi2Error;
+        x->der[vr[k]] = v[k];
+    }
+    return fmi2OK;
+#else
+    (void)c; (void)vr; (void)n; (void)order; (void)v;
+    return fmi2Error;
+#endif
 }
 
 /* -- what this FMU does not offer ------------------------------------------------ */
@@ -165,9 +191,6 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2ValueReference k[], size_t nk,
                                         const fmi2Real dk[], fmi2Real du[]) {
     (void)u; (void)nu; (void)k; (void)nk; (void)dk; (void)du; UNSUPPORTED(c) }
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                       const fmi2Integer o[], const fmi2Real v[]) {
-    (void)vr; (void)n; (void)o; (void)v; UNSUPPORTED(c) }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                         const fmi2Integer o[], fmi2Real v[]) {
     (void)vr; (void)n; (void)o; (void)v; UNSUPPORTED(c) }

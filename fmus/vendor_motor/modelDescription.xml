@@ -5,7 +5,7 @@
   variableNamingConvention="flat">
   <CoSimulation modelIdentifier="VendorMotor" canHandleVariableCommunicationStepSize="true"
     canGetAndSetFMUstate="false" canBeInstantiatedOnlyOncePerProcess="false"
-    canInterpolateInputs="false" needsExecutionTool="false"/>
+    canInterpolateInputs="true" needsExecutionTool="false"/>
   <UnitDefinitions>
     <Unit name="V"><BaseUnit kg="1" m="2" s="-3" A="-1"/></Unit>
     <Unit name="mA"><BaseUnit A="1" factor="0.001"/></Unit>
