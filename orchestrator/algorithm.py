@@ -145,7 +145,7 @@ class RefinedJacobiAlgorithm:
             if self.coupling == "extrapolate":
                 y = y + 0.5 * (y - y0)
             dst[di] = y * f + o
-        for p, idx, vrs, order, values, fn in self.derivative_ports:
+        for _p, idx, _vrs, _order, values, _fn in self.derivative_ports:
             for m, j in enumerate(idx):
                 f = self.transfers[j][4]
                 values[m] = f * (sources[j] - prev[j]) / h
