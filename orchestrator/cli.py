@@ -128,6 +128,44 @@ def _check(args) -> int:
     return min(len(problems), 125)
 
 
+def _sweep(args) -> int:
+    from .scenario import ALGORITHMS, COUPLINGS, load_scenario
+    from .sweep import (
+        Stability,
+        SweepPlan,
+        make_client,
+        parse_floats,
+        parse_param_axis,
+        run_sweep,
+    )
+
+    load_scenario(args.scenario)  # refuse a bad scenario before any cluster starts
+    algorithms = [a.strip() for a in args.algorithms.split(",") if a.strip()]
+    couplings = [c.strip() for c in args.couplings.split(",") if c.strip()]
+    for value, allowed, what in ((algorithms, ALGORITHMS, "--algorithms"),
+                                 (couplings, COUPLINGS, "--couplings")):
+        bad = [v for v in value if v not in allowed]
+        if bad:
+            raise RobocosimError(f"{what}: {', '.join(bad)} not one of {', '.join(allowed)}")
+    plan = SweepPlan(scenario=args.scenario,
+                     step_sizes=parse_floats(args.step_sizes, "--step-sizes"),
+                     algorithms=algorithms, couplings=couplings,
+                     controllers=args.controller or [None],
+                     params=parse_param_axis(args.param), repeat=args.repeat,
+                     stop_time=args.stop_time)
+    client, cluster = make_client(args.scheduler, args.workers)
+    try:
+        run_sweep(plan, Path(args.output_dir), client,
+                  Stability(args.stable_task_error_mm, args.stable_voltage_V),
+                  None if args.no_bisect else args.bisect_tol)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    print(f"written: {Path(args.output_dir) / 'runs.csv'}, max_stable_step.csv/json, plots")
+    return 0
+
+
 def _reproduce(args) -> int:
     from .reproduce import reproduce
 
@@ -179,6 +217,30 @@ def make_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check an FMU or SSP system; exit code = problems")
     v.add_argument("file")
     v.set_defaults(func=_validate)
+
+    sw = sub.add_parser("sweep", help="a grid of runs over the communication step (and more) "
+                                      "on Dask, with the maximum stable step")
+    sw.add_argument("scenario", type=Path)
+    sw.add_argument("--step-sizes", required=True, help="comma-separated [s], e.g. 1e-4,2e-4")
+    sw.add_argument("--algorithms", default="jacobi", help="comma-separated")
+    sw.add_argument("--couplings", default="zoh", help="zoh,extrapolate,input-derivatives")
+    sw.add_argument("--param", action="append", metavar="NAME=V1,V2",
+                    help="an axis over a start value or controller.PARAM; repeatable")
+    sw.add_argument("--controller", action="append", help="controller name; repeatable")
+    sw.add_argument("--repeat", type=int, default=1)
+    sw.add_argument("--stop-time", type=float)
+    where = sw.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", help="address of a running Dask scheduler "
+                                           "(tcp://HOST:PORT)")
+    where.add_argument("--workers", type=int, help="workers of the embedded LocalCluster "
+                                                   "(default: the cores)")
+    sw.add_argument("--output-dir", required=True)
+    sw.add_argument("--bisect-tol", type=float, default=0.1,
+                    help="relative tolerance of the maximum stable step (default 0.1)")
+    sw.add_argument("--no-bisect", action="store_true")
+    sw.add_argument("--stable-task-error-mm", type=float, default=200.0)
+    sw.add_argument("--stable-voltage-V", type=float, default=1000.0)
+    sw.set_defaults(func=_sweep)
 
     c = sub.add_parser("check", help="compatibility report of a scenario's FMUs, before a run "
                                      "(exit code = number of problems)")

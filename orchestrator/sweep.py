@@ -1,0 +1,327 @@
+"""The communication-step study at scale: a grid of runs on Dask.
+
+Each run is a task that loads the scenario and its FMUs in the worker (FMU
+instances do not pickle: the task carries the scenario's path and settings).
+Rows go to ``runs.csv`` as results arrive, keyed by a stable run key, so a
+rerun of the same command skips what is done and a failing run is a row with
+its error. After the grid, the maximum stable communication step of every
+configuration is found by bisection between its largest stable and smallest
+unstable step, to a relative tolerance.
+
+A run is *stable* when it completed, every metric is finite, its maximum
+task error is at most ``max_task_error_mm`` and its largest voltage at most
+``max_voltage_V`` (defaults 200 mm and 1000 V: a diverging loop leaves both
+far behind within a fraction of a second).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import ScenarioError
+
+METRICS = ("max_task_error_mm", "rms_task_error_mm", "final_task_error_mm",
+           "max_joint_error_mrad", "max_voltage_V", "max_current_A", "max_current_error_A",
+           "max_current_error_after_50ms_A", "completed", "stop_reason", "stop_time_reached_s",
+           "steps", "wall_time_s", "rejected_steps")
+AXES = ("step_size", "algorithm", "coupling", "controller", "params", "repeat", "phase")
+COLUMNS = ("run_key", "status", "stable", "error", *AXES, *METRICS, "worker")
+
+
+@dataclass(frozen=True)
+class Stability:
+    max_task_error_mm: float = 200.0
+    max_voltage_V: float = 1000.0
+
+    def __call__(self, row: dict) -> bool:
+        if row.get("status") != "ok":
+            return False
+        try:
+            err, volt = float(row["max_task_error_mm"]), float(row["max_voltage_V"] or 0.0)
+        except (TypeError, ValueError):
+            return False
+        return (math.isfinite(err) and math.isfinite(volt) and err <= self.max_task_error_mm
+                and volt <= self.max_voltage_V)
+
+
+def run_key(spec: dict) -> str:
+    body = {k: spec[k] for k in ("scenario", "stop_time", "step_size", "algorithm", "coupling",
+                                 "controller", "params", "repeat")}
+    return hashlib.sha1(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def config_of(row: dict) -> tuple:
+    """What a configuration is: everything but the step and the repeat."""
+    return (row["algorithm"], row["coupling"], row["controller"], row["params"])
+
+
+def run_one(spec: dict) -> dict:
+    """One run, in whichever process the engine gives it; never raises."""
+    from .execution import run_scenario
+    from .metrics import compute_metrics
+    from .scenario import load_scenario
+
+    row = {k: spec.get(k) for k in AXES}
+    row.update(run_key=spec["run_key"], worker=f"{os.uname().nodename}:{os.getpid()}")
+    try:
+        sc = load_scenario(spec["scenario"])
+        sc.step_size = spec["step_size"]
+        sc.controller_period = spec["step_size"]  # the controller samples at every step
+        sc.algorithm, sc.coupling = spec["algorithm"], spec["coupling"]
+        if spec.get("stop_time"):
+            sc.stop_time = spec["stop_time"]
+        if spec["controller"] and spec["controller"] != sc.controller:
+            sc.controller, sc.controller_parameters = spec["controller"], {}
+        for name, value in json.loads(spec["params"]).items():
+            if name.startswith("controller."):
+                sc.controller_parameters[name.split(".", 1)[1]] = value
+            else:
+                sc.start_values[name] = value
+        sc.check()
+        m = compute_metrics(run_scenario(sc))
+        row.update({k: m.get(k) for k in METRICS})
+        row["status"] = "ok" if m["completed"] else "failed"
+        row["error"] = "" if m["completed"] else m["stop_reason"]
+    except Exception as err:  # a run that cannot even start is a row too
+        row.update(status="error", error=f"{type(err).__name__}: {err}")
+    return row
+
+
+@dataclass
+class SweepPlan:
+    scenario: Path
+    step_sizes: list[float]
+    algorithms: list[str] = field(default_factory=lambda: ["jacobi"])
+    couplings: list[str] = field(default_factory=lambda: ["zoh"])
+    controllers: list[str | None] = field(default_factory=lambda: [None])
+    params: dict[str, list] = field(default_factory=dict)
+    repeat: int = 1
+    stop_time: float | None = None
+
+    def specs(self) -> list[dict]:
+        names = sorted(self.params)
+        combos = [dict(zip(names, values))
+                  for values in itertools.product(*(self.params[n] for n in names))] or [{}]
+        out = []
+        for h, alg, cpl, ctl, par, rep in itertools.product(
+                self.step_sizes, self.algorithms, self.couplings, self.controllers, combos,
+                range(self.repeat)):
+            out.append(self.spec(h, alg, cpl, ctl, json.dumps(par, sort_keys=True), rep, "grid"))
+        return out
+
+    def spec(self, h, alg, cpl, ctl, params, rep, phase) -> dict:
+        s = {"scenario": str(Path(self.scenario).resolve()), "stop_time": self.stop_time,
+             "step_size": float(h), "algorithm": alg, "coupling": cpl, "controller": ctl or "",
+             "params": params, "repeat": rep, "phase": phase}
+        s["run_key"] = run_key(s)
+        return s
+
+
+class RunTable:
+    """runs.csv: one row per run, appended as results arrive."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.rows: dict[str, dict] = {}
+        if self.path.exists():
+            with self.path.open(newline="") as f:
+                for row in csv.DictReader(f):
+                    row["step_size"] = float(row["step_size"])
+                    row["repeat"] = int(row["repeat"])
+                    self.rows[row["run_key"]] = row
+        new = not self.path.exists()
+        self._file = self.path.open("a", newline="")
+        self._writer = csv.DictWriter(self._file, fieldnames=COLUMNS, extrasaction="ignore")
+        if new:
+            self._writer.writeheader()
+            self._file.flush()
+
+    def add(self, row: dict):
+        if row["run_key"] in self.rows:  # a task the engine ran twice (worker lost)
+            return
+        self.rows[row["run_key"]] = row
+        self._writer.writerow(row)
+        self._file.flush()
+
+    def close(self):
+        self._file.close()
+
+
+class Progress:
+    def __init__(self, total: int, stream=None):
+        self.total, self.done, self.failed = total, 0, 0
+        self.stream = stream or sys.stderr
+
+    def update(self, row: dict):
+        self.done += 1
+        self.failed += row["status"] != "ok"
+        self.stream.write(f"\rruns: {self.done} done, {self.failed} failed, "
+                          f"{self.total - self.done} remaining   ")
+        self.stream.flush()
+
+    def close(self):
+        self.stream.write("\n")
+
+
+def make_client(scheduler: str | None = None, workers: int | None = None):
+    """A Dask client: on `scheduler`, or on an embedded LocalCluster sized to the cores."""
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+
+    if not logging.getLogger("robocosim").isEnabledFor(logging.DEBUG):
+        for name in ("distributed", "dask"):  # the engine's INFO chatter is not the user's
+            logging.getLogger(name).setLevel(logging.WARNING)
+    if scheduler:
+        return Client(scheduler, timeout="30s"), None
+    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                           processes=True, dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def _execute(client, specs, table: RunTable, progress: Progress | None, stable: Stability):
+    from dask.distributed import as_completed
+
+    todo = [s for s in specs if s["run_key"] not in table.rows]
+    futures = {client.submit(run_one, s, key=f"run-{s['run_key']}", pure=False): s
+               for s in todo}
+    for future in as_completed(futures):
+        spec = futures[future]
+        try:
+            row = future.result()
+        except Exception as err:  # the engine gave up on it (workers kept dying)
+            row = {k: spec.get(k) for k in AXES}
+            row.update(run_key=spec["run_key"], status="error",
+                       error=f"engine: {type(err).__name__}: {err}")
+        row["stable"] = stable(row)
+        table.add(row)
+        if progress:
+            progress.update(row)
+    return todo
+
+
+def bracket(rows: list[dict], stable: Stability):
+    """(largest stable step, smallest unstable step above it) of one configuration."""
+    by_step = {}
+    for r in rows:
+        by_step.setdefault(float(r["step_size"]), []).append(stable(r))
+    steps = sorted(by_step)
+    unstable = [h for h in steps if not all(by_step[h])]
+    h_u = unstable[0] if unstable else None
+    below = [h for h in steps if all(by_step[h]) and (h_u is None or h < h_u)]
+    return (below[-1] if below else None), h_u
+
+
+def run_sweep(plan: SweepPlan, output_dir: Path, client, stable: Stability = Stability(),
+              bisect_tol: float | None = 0.1, progress: bool = True, log=print) -> dict:
+    out = Path(output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table = RunTable(out / "runs.csv")
+    specs = plan.specs()
+    try:
+        bar = Progress(sum(s["run_key"] not in table.rows for s in specs)) if progress else None
+        _execute(client, specs, table, bar, stable)
+        if bar:
+            bar.close()
+        result = {"max_stable_step": max_stable_steps(plan, table, client, stable, bisect_tol,
+                                                      log)}
+    finally:
+        table.close()
+    write_summary(out, plan, table, result["max_stable_step"], stable, bisect_tol)
+    return result
+
+
+def max_stable_steps(plan, table, client, stable, tol, log):
+    """Per configuration: the bracket, narrowed by bisection (geometric) to `tol`."""
+    grid_keys = {s["run_key"] for s in plan.specs()}
+    configs = {}
+    for row in table.rows.values():
+        if row["run_key"] in grid_keys or row.get("phase") == "bisect":
+            configs.setdefault(config_of(row), []).append(row)
+    if tol is None:
+        return {c: bracket(rows, stable) for c, rows in configs.items()}
+    while True:
+        pending = []
+        for cfg, rows in configs.items():
+            h_s, h_u = bracket(rows, stable)
+            if h_s is not None and h_u is not None and h_u / h_s - 1.0 > tol:
+                h_m = float(f"{math.sqrt(h_s * h_u):.6g}")
+                alg, cpl, ctl, par = cfg
+                pending.append((cfg, plan.spec(h_m, alg, cpl, ctl or None, par, 0, "bisect")))
+        if not pending:
+            break
+        log(f"bisection: {len(pending)} configuration(s), next steps "
+            + ", ".join(f"{s['step_size']:.4g}" for _, s in pending))
+        _execute(client, [s for _, s in pending], table, None, stable)
+        for cfg, s in pending:
+            configs[cfg].append(table.rows[s["run_key"]])
+    return {c: bracket(rows, stable) for c, rows in configs.items()}
+
+
+def _label(cfg) -> str:
+    alg, cpl, ctl, par = cfg
+    params = json.loads(par) if par else {}
+    extra = "".join(f", {k}={v}" for k, v in params.items())
+    return f"{alg}/{cpl}" + (f"/{ctl}" if ctl else "") + extra
+
+
+def write_summary(out: Path, plan, table: RunTable, max_stable: dict, stable, tol):
+    rows = [{"configuration": _label(c), "largest_stable_step_s": hs,
+             "smallest_unstable_step_s": hu,
+             "max_stable_step": (f"< {min(plan.step_sizes):g}" if hs is None else
+                                 (f">= {hs:g}" if hu is None else f"{hs:.4g}"))}
+            for c, (hs, hu) in sorted(max_stable.items(), key=lambda kv: _label(kv[0]))]
+    definition = {"completed": True, "max_task_error_mm <=": stable.max_task_error_mm,
+                  "max_voltage_V <=": stable.max_voltage_V, "bisection_rel_tol": tol}
+    (out / "max_stable_step.json").write_text(json.dumps(
+        {"stable_means": definition, "configurations": rows}, indent=2) + "\n")
+    with (out / "max_stable_step.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["configuration"])
+        w.writeheader()
+        w.writerows(rows)
+    print(f"{'configuration':<44} {'max stable step [s]':>20} {'first unstable [s]':>19}")
+    for r in rows:
+        hu = r["smallest_unstable_step_s"]
+        print(f"{r['configuration']:<44} {r['max_stable_step']:>20} "
+              f"{'-' if hu is None else format(hu, '.4g'):>19}")
+    try:
+        from .sweep_plots import plot_sweep
+
+        plot_sweep(list(table.rows.values()), out, stable, _label, config_of)
+    except Exception as err:  # plots never cost the table
+        print(f"plots not written: {err}", file=sys.stderr)
+
+
+def parse_param_axis(items: list[str]) -> dict[str, list]:
+    from .scenario import parse_value
+
+    axes = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ScenarioError(f"--param {item!r}: expected NAME=V1,V2,...")
+        name, values = item.split("=", 1)
+        axes[name.strip()] = [parse_value(v.strip()) for v in values.split(",") if v.strip()]
+        if not axes[name.strip()]:
+            raise ScenarioError(f"--param {item!r}: no values")
+    return axes
+
+
+def parse_floats(text: str, what: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ScenarioError(f"{what} {text!r}: expected numbers separated by commas") from None
+    if not values or any(not v > 0 for v in values):
+        raise ScenarioError(f"{what} {text!r}: every value must be > 0")
+    return sorted(set(values))
+
+
+__all__ = ["RunTable", "Stability", "SweepPlan", "make_client", "run_one", "run_sweep"]
