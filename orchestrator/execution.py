@@ -233,19 +233,20 @@ class Execution:
         except KeyboardInterrupt:
             reason = f"interrupted (Ctrl-C) at t = {t:.10g} s"
         finally:
-            wall = time.perf_counter() - wall0
             self._terminate()
+        results = self._collect()
+        self._free()
+        wall = time.perf_counter() - wall0  # the run from loading its FMUs to freeing them
         result = RunResult(
-            scenario=sc, results=self._collect(), completed=completed, stop_reason=reason,
+            scenario=sc, results=results, completed=completed, stop_reason=reason,
             stop_time_reached=t0 + k * h if completed else t, steps=k, wall_time=wall,
             controller=self.controller.describe() if self.controller else None,
             initial_state=self.initial_state,
             rejected_steps=getattr(self.algorithm, "rejected", 0))
         if not completed:
             log.error("run stopped: %s", reason)
-        for obs in observers:
+        for obs in observers:  # writing files is not part of the run's time
             obs.simulation_ended(result)
-        self._free()
         return result
 
     def _collect(self) -> np.ndarray:

@@ -23,6 +23,7 @@ import json
 import math
 import os
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -228,11 +229,13 @@ def run_sweep(plan: SweepPlan, output_dir: Path, client, stable: Stability = Sta
     specs = plan.specs()
     try:
         bar = Progress(sum(s["run_key"] not in table.rows for s in specs)) if progress else None
+        t0 = time.perf_counter()
         _execute(client, specs, table, bar, stable)
+        grid_wall = time.perf_counter() - t0  # the engine's time for the grid alone
         if bar:
             bar.close()
         result = {"max_stable_step": max_stable_steps(plan, table, client, stable, bisect_tol,
-                                                      log)}
+                                                      log), "grid_wall_s": grid_wall}
     finally:
         table.close()
     write_summary(out, plan, table, result["max_stable_step"], stable, bisect_tol)
@@ -273,12 +276,39 @@ def _label(cfg) -> str:
     return f"{alg}/{cpl}" + (f"/{ctl}" if ctl else "") + extra
 
 
+def _error_at(rows, cfg, h):
+    vals = [float(r["max_task_error_mm"]) for r in rows
+            if config_of(r) == cfg and float(r["step_size"]) == h and r["status"] == "ok"]
+    return min(vals) if vals else None
+
+
+def against_baseline(cfg, max_stable, rows, step):
+    """(max stable step / baseline's, task error / baseline's at `step`) vs jacobi/zoh."""
+    base = ("jacobi", "zoh", cfg[2], cfg[3])
+    if base == cfg or base not in max_stable:
+        return None, None
+    hs, hb = max_stable[cfg][0], max_stable[base][0]
+    e, eb = _error_at(rows, cfg, step), _error_at(rows, base, step)
+    return ((hs / hb) if hs and hb else None), ((e / eb) if e is not None and eb else None)
+
+
 def write_summary(out: Path, plan, table: RunTable, max_stable: dict, stable, tol):
-    rows = [{"configuration": _label(c), "largest_stable_step_s": hs,
-             "smallest_unstable_step_s": hu,
-             "max_stable_step": (f"< {min(plan.step_sizes):g}" if hs is None else
-                                 (f">= {hs:g}" if hu is None else f"{hs:.4g}"))}
-            for c, (hs, hu) in sorted(max_stable.items(), key=lambda kv: _label(kv[0]))]
+    all_rows = list(table.rows.values())
+    step = min(plan.step_sizes)
+    rows = []
+    for c, (hs, hu) in sorted(max_stable.items(), key=lambda kv: _label(kv[0])):
+        gain, error_ratio = against_baseline(c, max_stable, all_rows, step)
+        mine = [r for r in all_rows if config_of(r) == c]
+        errors = [r["error"] for r in mine if r["status"] == "error"]
+        if len(errors) == len(mine):  # every run refused: say why, not "< h_min"
+            verdict = "n/a: " + errors[0][:70]
+        else:
+            verdict = (f"< {min(plan.step_sizes):g}" if hs is None else
+                       (f">= {hs:g}" if hu is None else f"{hs:.4g}"))
+        rows.append({"configuration": _label(c), "largest_stable_step_s": hs,
+                     "smallest_unstable_step_s": hu, "max_stable_step": verdict,
+                     "stable_step_vs_jacobi_zoh": gain,
+                     f"task_error_at_{step:g}s_vs_jacobi_zoh": error_ratio})
     definition = {"completed": True, "max_task_error_mm <=": stable.max_task_error_mm,
                   "max_voltage_V <=": stable.max_voltage_V, "bisection_rel_tol": tol}
     (out / "max_stable_step.json").write_text(json.dumps(
@@ -287,11 +317,16 @@ def write_summary(out: Path, plan, table: RunTable, max_stable: dict, stable, to
         w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["configuration"])
         w.writeheader()
         w.writerows(rows)
-    print(f"{'configuration':<44} {'max stable step [s]':>20} {'first unstable [s]':>19}")
+    print(f"{'configuration':<40} {'max stable step [s]':>19} {'first unstable [s]':>18} "
+          f"{'x stable step':>13} {'x error at ' + format(step, 'g') + ' s':>16}"
+          "   (x: against jacobi/zoh)")
     for r in rows:
         hu = r["smallest_unstable_step_s"]
-        print(f"{r['configuration']:<44} {r['max_stable_step']:>20} "
-              f"{'-' if hu is None else format(hu, '.4g'):>19}")
+        gain, ratio = r["stable_step_vs_jacobi_zoh"], r[f"task_error_at_{step:g}s_vs_jacobi_zoh"]
+        print(f"{r['configuration']:<40} {r['max_stable_step']:>19} "
+              f"{'-' if hu is None else format(hu, '.4g'):>18} "
+              f"{'-' if gain is None else format(gain, '.3f'):>13} "
+              f"{'-' if ratio is None else format(ratio, '.3f'):>16}")
     try:
         from .sweep_plots import plot_sweep
 
