@@ -28,6 +28,8 @@ DIGEST_ENTRY = "resources/robocosim_source_digest.txt"
 
 #: FMU name -> slave script in this folder
 SOURCES = {"Motor": "motor_fmu.py", "TwoLinkArm": "arm_fmu.py"}
+#: FMI 3.0 FMUs built with pythonfmu3 (when it is installed)
+SOURCES3 = {"Motor3": "motor_fmu3.py"}
 #: C FMUs: name -> (model header, model description), compiled by fmus/cfmu.py
 C_SOURCES = {"VendorMotor": ("vendor_motor/vendor_motor.h", "vendor_motor/modelDescription.xml")}
 
@@ -57,6 +59,10 @@ def _bundle_files(script: str) -> list[tuple[str, Path]]:
     return files
 
 
+def _script(name: str) -> str:
+    return SOURCES.get(name) or SOURCES3[name]
+
+
 def source_digest(name: str) -> str:
     import pythonfmu
 
@@ -67,7 +73,7 @@ def source_digest(name: str) -> str:
             h.update(path.read_bytes())
         return h.hexdigest()
     h = hashlib.sha256(pythonfmu.__version__.encode())
-    for arcname, path in _bundle_files(SOURCES[name]) + [("build", HERE / "build.py"),
+    for arcname, path in _bundle_files(_script(name)) + [("build", HERE / "build.py"),
                                                           ("units", HERE / "units.py")]:
         h.update(arcname.encode())
         h.update(path.read_bytes())
@@ -86,8 +92,14 @@ def build_all(out_dir: Path | None = None, force: bool = False, log=print) -> di
     """Build (or keep, when up to date) every FMU; returns name -> path."""
     out_dir = Path(out_dir) if out_dir else default_build_dir()
     out_dir.mkdir(parents=True, exist_ok=True)
-    return {name: build_fmu(name, out_dir, force=force, log=log) for name in (*SOURCES,
-                                                                              *C_SOURCES)}
+    names = [*SOURCES, *C_SOURCES]
+    try:
+        import pythonfmu3  # noqa: F401
+
+        names += list(SOURCES3)
+    except ImportError:
+        log("pythonfmu3 not installed: the FMI 3.0 motor is not built")
+    return {name: build_fmu(name, out_dir, force=force, log=log) for name in names}
 
 
 def build_fmu(name: str, out_dir: Path, force: bool = False, log=print) -> Path:
@@ -99,7 +111,7 @@ def build_fmu(name: str, out_dir: Path, force: bool = False, log=print) -> Path:
     if name in C_SOURCES:
         _build_c(name, target, digest)
     else:
-        _build_python(name, target, digest)
+        _build_python(name, target, digest, fmi3=name in SOURCES3)
     problems = validate(target)
     if problems:
         raise BuildError(f"{target}: fmpy validate found {len(problems)} problem(s): "
@@ -120,28 +132,34 @@ def _build_c(name: str, target: Path, digest: str) -> None:
         z.writestr(DIGEST_ENTRY, digest + "\n")
 
 
-def _build_python(name: str, target: Path, digest: str) -> None:
+def _build_python(name: str, target: Path, digest: str, fmi3: bool = False) -> None:
     with tempfile.TemporaryDirectory(prefix="robocosim_build_") as tmp:
         stage, raw = Path(tmp) / "stage", Path(tmp) / "raw"
-        for arcname, src in _bundle_files(SOURCES[name]):
+        for arcname, src in _bundle_files(_script(name)):
             dst = stage / arcname
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(src, dst)
         (stage / BUNDLE / "__init__.py").write_text('"""Bundled by robocosim\'s FMU build."""\n')
         (stage / BUNDLE / "models" / "__init__.py").write_text(
             (_models_dir() / "__init__.py").read_text())
-        raw_fmu = _run_pythonfmu(stage / SOURCES[name], stage / BUNDLE, raw)
-        _finish(raw_fmu, target, digest)
+        if fmi3:  # pythonfmu3 writes units and structure itself
+            raw_fmu = _run_pythonfmu(stage / _script(name), stage / BUNDLE, raw, fmi3=True)
+            _finish(raw_fmu, target, digest, complete=False)
+        else:
+            raw_fmu = _run_pythonfmu(stage / _script(name), stage / BUNDLE, raw)
+            _finish(raw_fmu, target, digest)
 
 
-def _run_pythonfmu(script: Path, bundle: Path, dest: Path) -> Path:
-    from pythonfmu.builder import FmuBuilder
+def _run_pythonfmu(script: Path, bundle: Path, dest: Path, fmi3: bool = False) -> Path:
+    if fmi3:
+        from pythonfmu3.builder import FmuBuilder
+    else:
+        from pythonfmu.builder import FmuBuilder
 
     saved_path = list(sys.path)
     try:
-        return Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[bundle],
-                                         canGetAndSetFMUstate=True,
-                                         canSerializeFMUstate=True))
+        options = ({} if fmi3 else {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True})
+        return Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[bundle], **options))
     finally:
         # the builder imports the slave from the stage; forget it, it is deleted next
         sys.path[:] = saved_path
@@ -149,14 +167,14 @@ def _run_pythonfmu(script: Path, bundle: Path, dest: Path) -> Path:
             del sys.modules[mod]
 
 
-def _finish(raw_fmu: Path, target: Path, digest: str) -> None:
+def _finish(raw_fmu: Path, target: Path, digest: str, complete: bool = True) -> None:
     """Copy the FMU with a completed model description and the source digest."""
     tmp_target = target.with_suffix(".fmu.part")
     with zipfile.ZipFile(raw_fmu) as src, zipfile.ZipFile(tmp_target, "w",
                                                           zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
             data = src.read(item.filename)
-            if item.filename == "modelDescription.xml":
+            if item.filename == "modelDescription.xml" and complete:
                 data = complete_model_description(data)
             dst.writestr(item, data)
         dst.writestr(DIGEST_ENTRY, digest + "\n")

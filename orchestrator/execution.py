@@ -23,7 +23,7 @@ from .algorithm import ALGORITHMS, StepFailure, read_outputs
 from .bus import SignalBus
 from .errors import RobocosimError, ScenarioError, SimulationError
 from .scenario import Scenario
-from .slave import Fmi2Slave
+from .slave import Fmi2Slave, open_slave
 from .system import check_connections, read_system
 
 log = logging.getLogger("robocosim")
@@ -69,7 +69,7 @@ class Execution:
         if sc.replace or sc.ports:
             self.system = fit_or_refuse(sc, self.system)
         for name, path in self.system.components.items():
-            self.slaves[name] = Fmi2Slave(path, name, logging_on=self.logging_on)
+            self.slaves[name] = open_slave(path, name, logging_on=self.logging_on)
         check_connections(self.system, {n: s.variables for n, s in self.slaves.items()})
         from .fitting import check_capabilities
 
@@ -89,10 +89,11 @@ class Execution:
         else:
             self.algorithm = ALGORITHMS[sc.algorithm](self.bus, sc.order)
         self.native = None
-        if self.stepper_choice == "native" and refined:
-            raise ScenarioError("the native stepper runs zero-order-hold coupling without "
-                                "step rejection; use --stepper python")
-        if self.stepper_choice != "python" and not refined:
+        fmi3 = any(s.fmi_version.startswith("3") for s in self.slaves.values())
+        if self.stepper_choice == "native" and (refined or fmi3):
+            raise ScenarioError("the native stepper runs FMI 2.0 FMUs with zero-order-hold "
+                                "coupling, without step rejection; use --stepper python")
+        if self.stepper_choice != "python" and not refined and not fmi3:
             from .native import NativeStepper, load
 
             lib = load()

@@ -2,8 +2,8 @@
 
 Refused, each with a one-line reason naming the file: a missing or corrupt
 file, a zip entry that would escape the extraction folder, a model
-description that does not parse, an FMI version other than 2.0 (3.0 is read
-but not yet run), no co-simulation interface, no binary for this platform.
+description that does not parse, an FMI version other than 2.0 or 3.0, no
+co-simulation interface, no binary for this platform.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path, PurePosixPath
 
 from .errors import FmuError
 
-SUPPORTED_FMI_VERSIONS = ("2.0",)
+SUPPORTED_FMI_VERSIONS = ("2.0", "3.0")
 
 
 def _platform_folder(fmi_version: str) -> str:

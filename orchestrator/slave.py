@@ -119,7 +119,7 @@ class Fmi2Slave:
         """(value references, values) ctypes arrays for the Real variables `names`."""
         for n in names:
             v = self.variable(n)
-            if v.type != "Real":
+            if v.type not in ("Real", "Float64"):
                 raise ScenarioError(f"{self.name}.{n} is {v.type}, expected Real")
         vrs = (ctypes.c_uint * len(names))(*[self.variables[n].valueReference for n in names])
         values = (ctypes.c_double * len(names))()
@@ -218,3 +218,126 @@ class Fmi2Slave:
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
             if _ONCE_PER_PROCESS.get(self.model_description.guid) == self.name:
                 del _ONCE_PER_PROCESS[self.model_description.guid]
+
+
+def _log_message3(env, status, category, message):
+    name = _FMI3_NAMES.get(env or 0, "?")
+    _log_message(None, name.encode(), status, category, message)
+
+
+_FMI3_NAMES: dict[int, str] = {}
+
+
+class Fmi3Slave(Fmi2Slave):
+    """An instantiated FMI 3.0 co-simulation FMU, with the FMI 2.0 slave's interface.
+
+    Float64 variables play the part of Real ones. The raw functions handed to the
+    stepping loop keep the FMI 2.0 shapes (get, set, doStep); the native stepper
+    is not used with FMI 3.0 FMUs.
+    """
+
+    fmi_version = "3.0"
+
+    def __init__(self, path, instance_name: str, logging_on: bool = True):
+        from fmpy import extract
+        from fmpy.fmi3 import FMU3Slave
+
+        self.path = Path(path)
+        self.name = instance_name
+        recent_messages.pop(instance_name, None)
+        self.model_description = md = check_fmu(self.path)
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.capabilities = md.coSimulation
+        self._unzip_dir = extract(str(self.path))
+        try:
+            self._fmu = FMU3Slave(guid=md.guid, unzipDirectory=self._unzip_dir,
+                                  modelIdentifier=md.coSimulation.modelIdentifier,
+                                  instanceName=instance_name)
+            self._fmu.instantiate(loggingOn=logging_on, logMessage=_log_message3)
+        except Exception as err:
+            shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            raise FmuError(f"{self.path}: cannot instantiate '{instance_name}': {err}") from None
+        f = self._fmu._functions
+        self.component = self._fmu.component
+        _FMI3_NAMES[self.component or 0] = instance_name
+        get, set_, step = f["fmi3GetFloat64"], f["fmi3SetFloat64"], f["fmi3DoStep"]
+        flags = [ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool()]
+        last = ctypes.c_double()
+        refs = [ctypes.byref(x) for x in (*flags, last)]
+        self.raw_get_real = lambda c, vrs, n, values: get(c, vrs, n, values, n)
+        self.raw_set_real = lambda c, vrs, n, values: set_(c, vrs, n, values, n)
+        self.raw_do_step = lambda c, t, h, new: step(c, t, h, True, *refs)
+        self._freed = False
+        self.fatal = False
+        self._times = (0.0, None)
+
+    def setup(self, start_time: float, stop_time: float | None = None):
+        self._times = (start_time, stop_time)
+
+    def enter_initialization_mode(self):
+        t0, t1 = self._times
+        self._check("fmi3EnterInitializationMode", self._call(
+            "fmi3EnterInitializationMode", "fmi3EnterInitializationMode", False, 0.0, t0,
+            t1 is not None, t1 or 0.0))
+
+    def exit_initialization_mode(self):
+        self._check("fmi3ExitInitializationMode",
+                    self._call("fmi3ExitInitializationMode", "fmi3ExitInitializationMode"))
+
+    def set_value(self, name: str, value):
+        v = self.variable(name)
+        try:
+            if v.type in ("Float64", "Float32"):
+                self._fmu.setFloat64([v.valueReference], [float(value)])
+            elif v.type in ("Int32", "Int64", "Enumeration"):
+                setter = self._fmu.setInt32 if v.type == "Int32" else self._fmu.setInt64
+                setter([v.valueReference], [int(value)])
+            elif v.type == "Boolean":
+                self._fmu.setBoolean([v.valueReference], [bool(value)])
+            else:
+                raise ScenarioError(f"{self.name}.{name}: cannot set a {v.type} variable")
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{self.name}.{name} is {v.type}, got {value!r}") from None
+        except Exception as err:  # fmpy raises on a failing status
+            self.note_status(FATAL if "fatal" in str(err) else ERROR)
+            raise FmuError(f"{self.name}: setting {name} = {value!r} failed: {err}") from None
+
+    def get_real(self, names) -> list[float]:
+        vrs, values = self.real_port(names)
+        self._check("fmi3GetFloat64", self.raw_get_real(self.component, vrs, len(names), values))
+        return list(values)
+
+    def get_state(self):
+        if not self.capabilities.canGetAndSetFMUstate:
+            raise FmuError(f"{self.name}: FMU cannot get and set its state")
+        return self._fmu.getFMUState()
+
+    def set_state(self, state):
+        self._fmu.setFMUState(state)
+
+    def free_state(self, state):
+        self._fmu.freeFMUState(state)
+
+    def terminate(self):
+        if not (self._freed or self.fatal):
+            self._call("fmi3Terminate", "fmi3Terminate")
+
+    def free(self):
+        if self._freed:
+            return
+        self._freed = True
+        try:
+            if not self.fatal:
+                self._fmu.freeInstance()
+        finally:
+            shutil.rmtree(self._unzip_dir, ignore_errors=True)
+
+
+def open_slave(path, instance_name: str, logging_on: bool = True):
+    """The slave for the FMU at `path`: FMI 2.0 or 3.0, as its model description says."""
+    from .fmu_check import _declared_version
+
+    path = Path(path)
+    if path.is_file() and _declared_version(path).startswith("3"):
+        return Fmi3Slave(path, instance_name, logging_on)
+    return Fmi2Slave(path, instance_name, logging_on)

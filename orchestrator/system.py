@@ -63,6 +63,7 @@ class SystemStructure:
 
 
 ANNOTATION = "org.robocosim.system-connections"
+_REAL = {"Float64": "Real", "Float32": "Real"}  # FMI 3.0 names of FMI 2.0's Real
 _NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
        "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon", "rc": "urn:robocosim:ssp"}
 
@@ -201,6 +202,7 @@ def check_connections(system: SystemStructure, variables: dict[str, dict]) -> No
                                if end_kind == "output" else
                                f"{where}: connection {c.start} -> {c.end} ends at {c.end}, "
                                f"which is {end_kind}, not an input")
+        start_type, end_type = (_REAL.get(t, t) for t in (start_type, end_type))
         if start_type != end_type:
             raise SystemError_(f"{where}: connection {c.start} -> {c.end} joins {start_type} "
                                f"to {end_type}")
