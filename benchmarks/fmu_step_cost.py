@@ -67,7 +67,7 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
     fmus = build_all(log=lambda m: None)
-    report = {name: measure(path, name, args.steps, args.repeat) for name, path in fmus.items()}
+    report = {name: measure(fmus[name], name, args.steps, args.repeat) for name in PORTS}
     print(f"{'FMU':<12} {'doStep [us]':>12} {'set+doStep+get [us]':>20}   (h = 1 ms, best of "
           f"{args.repeat} x {args.steps})")
     for name, r in report.items():
