@@ -203,7 +203,8 @@ class Fmi2Slave:
     # -- end --------------------------------------------------------------------
     def terminate(self):
         if not (self._freed or self.fatal):
-            self._call("fmi2Terminate", "fmi2Terminate")
+            name = f"fmi{self.fmi_version[0]}Terminate"
+            self._call(name, name)
 
     def free(self):
         """Free the instance and unload its library; after fmi2Fatal the instance is left
@@ -317,20 +318,6 @@ class Fmi3Slave(Fmi2Slave):
 
     def free_state(self, state):
         self._fmu.freeFMUState(state)
-
-    def terminate(self):
-        if not (self._freed or self.fatal):
-            self._call("fmi3Terminate", "fmi3Terminate")
-
-    def free(self):
-        if self._freed:
-            return
-        self._freed = True
-        try:
-            if not self.fatal:
-                self._fmu.freeInstance()
-        finally:
-            shutil.rmtree(self._unzip_dir, ignore_errors=True)
 
 
 def open_slave(path, instance_name: str, logging_on: bool = True):
