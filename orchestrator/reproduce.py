@@ -131,8 +131,11 @@ def _markdown(claims, metrics, figures, cosim_error) -> str:
     lines = ["# Reproduction of Section 5", "",
              "Produced by `robocosim reproduce`; every number below comes from that run.", "",
              "| claim | paper | robocosim | holds |", "|---|---|---|---|"]
-    lines += [f"| {c['claim']} | {c['paper']} | {c['ours']} | {'yes' if c['holds'] else 'NO'} |"
-              for c in claims]
+    def cell(text):  # a | inside a cell would end it
+        return str(text).replace("|", "\\|")
+
+    lines += [f"| {cell(c['claim'])} | {cell(c['paper'])} | {cell(c['ours'])} | "
+              f"{'yes' if c['holds'] else 'NO'} |" for c in claims]
     lines += ["", f"Co-simulation error of Simulation 2 against the monolithic reference "
                   f"(max |X_cosim - X_ref|): {cosim_error:.4f} mm.", "",
               "## Metrics per case", "",
