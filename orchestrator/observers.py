@@ -1,9 +1,12 @@
 """Observers: what watches a run. The stepping loop records nothing itself.
 
 Each observer has three hooks (libcosim's observer, simplified):
-``simulation_initialized(execution, n_steps)``, ``step_complete(k, t)`` at
-every grid point t_k = t0 + k h (after the controller's update, before the
-step to t_{k+1}), and ``simulation_ended(result)``.
+``simulation_initialized(execution, n_steps)``, ``step_complete(k, t)`` at a
+grid point t_k = t0 + k h (after the controller's update, before the step to
+t_{k+1}), and ``simulation_ended(result)``. The Python stepper calls
+``step_complete`` at every point; the native stepper at every controller
+sample (at least every ``Execution.CHUNK`` steps) and at the last point, and
+writes the :class:`TimeSeriesRecorder`'s rows in between itself.
 """
 
 from __future__ import annotations
