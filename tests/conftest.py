@@ -55,7 +55,8 @@ def faulty_fmu(tmp_path_factory) -> Path:
     from pythonfmu.builder import FmuBuilder
 
     out = tmp_path_factory.mktemp("faulty")
-    return Path(FmuBuilder.build_FMU(ROOT / "tests" / "fmu_sources" / "Faulty.py", dest=out))
+    return Path(FmuBuilder.build_FMU(ROOT / "tests" / "fmu_sources" / "Faulty.py", dest=out,
+                                     canGetAndSetFMUstate=True))
 
 
 def write_ssd(path: Path, components: dict, connections, connectors=()) -> Path:
