@@ -129,9 +129,6 @@ class SignalBus:
             port.out_names.append(var)
         return self._out_index[key]
 
-    def output_column(self, inst: str, var: str) -> tuple[str, int]:
-        return inst, self._out_index[(inst, var)]
-
     def measurement_reader(self, names):
         """A function returning the system outputs `names` as a tuple of floats."""
         missing = [n for n in names if n not in self.measurement_sources]

@@ -122,7 +122,7 @@ def _check(args) -> int:
 
     scenario = load_scenario(args.scenario)
     system = read_system(scenario.system)
-    fit = fit_system(system, scenario.replace, scenario.ports, Path("/"))
+    fit = fit_system(system, scenario.replace, scenario.ports)
     report, problems = compatibility_report(scenario, system, fit)
     print(report)
     return min(len(problems), 125)

@@ -14,7 +14,6 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from robocosim.controllers import make_controller
@@ -276,7 +275,7 @@ def fit_or_refuse(scenario: Scenario, system):
     """The system with the scenario's replacements; refuses a misfit with the report."""
     from .fitting import compatibility_report, fit_system
 
-    fit = fit_system(system, scenario.replace, scenario.ports, Path("/"))
+    fit = fit_system(system, scenario.replace, scenario.ports)
     report, problems = compatibility_report(scenario, system, fit)
     if problems:
         log.error("%s", report)

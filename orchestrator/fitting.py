@@ -54,7 +54,8 @@ class Fit:
     fmus: dict = field(default_factory=dict)  # instance -> model description
 
 
-def _expected_units(system: SystemStructure, instance: str, original: Path | None):
+def _expected_units(original: Path | None):
+    """The units the SSD's connectors mean: SI names, and the original FMU's definitions."""
     table = known_units()
     if original is not None and original.exists():
         try:
@@ -64,8 +65,11 @@ def _expected_units(system: SystemStructure, instance: str, original: Path | Non
     return table
 
 
-def fit_system(system: SystemStructure, replace: dict, ports: dict, base: Path) -> Fit:
-    """The system with replaced components, renamed ports and unit conversions."""
+def fit_system(system: SystemStructure, replace: dict, ports: dict) -> Fit:
+    """The system with replaced components, renamed ports and unit conversions.
+
+    `replace` maps instances to FMU paths (absolute, or relative to the working folder).
+    """
     new = copy.copy(system)
     new.components = dict(system.components)
     fit = Fit(system=new)
@@ -76,12 +80,12 @@ def fit_system(system: SystemStructure, replace: dict, ports: dict, base: Path) 
     renamed = {}  # (instance, connector) -> (variable, factor_out, offset_out, md units ...)
     for inst, source in replace.items():
         original = system.components[inst]
-        path = (base / source).resolve()
+        path = Path(source).resolve()
         md = check_fmu(path)
         new.components[inst] = path
         fit.fmus[inst] = md
         variables = {v.name: v for v in md.modelVariables}
-        theirs, ours = units_of(md), _expected_units(system, inst, original)
+        theirs, ours = units_of(md), _expected_units(original)
         original_causality = _causalities(original)
         starts = {(c.start.element, c.start.connector) for c in system.connections}
         used = starts | {(c.end.element, c.end.connector) for c in system.connections}

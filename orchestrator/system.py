@@ -58,9 +58,6 @@ class SystemStructure:
     def inputs_of_system(self):
         return [n for n, k in self.connectors.items() if k == "input"]
 
-    def outputs_of_system(self):
-        return [n for n, k in self.connectors.items() if k == "output"]
-
 
 ANNOTATION = "org.robocosim.system-connections"
 _REAL = {"Float64": "Real", "Float32": "Real"}  # FMI 3.0 names of FMI 2.0's Real
