@@ -226,9 +226,7 @@ class Execution:
                     message, instance = native.describe_failure(t0 + (k + after_step) * h)
                     raise StepFailure(message, instance)
                 k += chunk
-        except StepFailure as err:
-            reason = str(err)
-        except SimulationError as err:
+        except SimulationError as err:  # StepFailure included
             reason = str(err)
         except KeyboardInterrupt:
             reason = f"interrupted (Ctrl-C) at t = {t:.10g} s"
