@@ -10,6 +10,8 @@ engine's per-run overhead: (workers x wall time - sum of the runs' own wall
 times) / runs, against the mean run time. Cluster start-up is excluded (the
 cluster is up and its workers have imported robocosim before the clock starts),
 and so is the one-off summary with its plots after the grid (reported apart).
+For scale, the same count of busy-loop tasks of a run's length measures what
+Dask itself costs per task on this machine.
 """
 
 from __future__ import annotations
@@ -58,6 +60,32 @@ def one(workers, runs, stop_time):
         cluster.close()
 
 
+def _busy(seconds):
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        pass
+    return seconds
+
+
+def engine_floor(workers, runs, seconds):
+    """Dask's own per-task cost here: the same number of busy-loop tasks of a run's length."""
+    from dask.distributed import as_completed
+
+    from robocosim.orchestrator.sweep import make_client
+
+    client, cluster = make_client(workers=workers)
+    try:
+        client.submit(_busy, 0.01, pure=False).result()
+        t0 = time.perf_counter()
+        for f in as_completed([client.submit(_busy, seconds, pure=False) for _ in range(runs)]):
+            f.result()
+        wall = time.perf_counter() - t0
+        return (workers * wall - runs * seconds) / runs
+    finally:
+        client.close()
+        cluster.close()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=32)
@@ -74,6 +102,11 @@ def main(argv=None):
               f"{r['mean_run_s']:.3f} s, engine overhead {1e3 * r['overhead_per_run_s']:.1f} ms"
               f" per run = {100 * r['overhead_fraction']:.1f} % of a run")
     print(f"  2 workers / 1 worker: {r2['wall_s'] / r1['wall_s']:.3f}")
+    for r in (r1, r2):
+        r["dask_floor_per_task_s"] = engine_floor(r["workers"], args.runs, r["mean_run_s"])
+        print(f"  Dask alone, {r['workers']} worker(s), busy-loop tasks of a run's length: "
+              f"{1e3 * r['dask_floor_per_task_s']:.1f} ms per task "
+              f"= {100 * r['dask_floor_per_task_s'] / r['mean_run_s']:.1f} %")
     print(json.dumps({"one_worker": r1, "two_workers": r2,
                       "ratio": r2["wall_s"] / r1["wall_s"]}))
 
