@@ -183,8 +183,13 @@ def make_client(scheduler: str | None = None, workers: int | None = None):
             logging.getLogger(name).setLevel(logging.WARNING)
     if scheduler:
         return Client(scheduler, timeout="30s"), None
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                           processes=True, dashboard_address=None)
+    import dask
+
+    # runs are CPU-bound and short: the workers' sampling profiler and memory monitor
+    # only take CPU from them (on a 2-core machine, measurably)
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                               processes=True, dashboard_address=None, memory_limit=0)
     return Client(cluster), cluster
 
 
