@@ -70,7 +70,6 @@ def _busy(seconds):
 def engine_floor(workers, runs, seconds):
     """Dask's own per-task cost here: the same number of busy-loop tasks of a run's length."""
     from dask.distributed import as_completed
-
     from robocosim.orchestrator.sweep import make_client
 
     client, cluster = make_client(workers=workers)
