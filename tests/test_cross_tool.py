@@ -51,3 +51,41 @@ def test_shipped_ssd_runs_unchanged_in_libcosim_with_the_same_trajectories(fmus)
         a, b = ours[name][1:], theirs[:, j]
         assert np.max(np.abs(a - b)) <= 1e-9 * max(1.0, np.max(np.abs(a))), name
     assert np.ptp(ours["q1"]) > 0.01  # the arm really moved
+
+
+def _ecos_simulation():
+    import stat
+    from pathlib import Path
+
+    try:
+        import ecospy
+    except ImportError:
+        pytest.skip("ecospy not installed")
+    for f in (Path(ecospy.__file__).parent / "binaries").iterdir():
+        f.chmod(f.stat().st_mode | stat.S_IXUSR)  # the wheel ships them without the x bit
+    try:
+        from ecospy.EcosSimulation import EcosSimulation
+    except OSError as err:  # libecosc needs Debian's libtbb12
+        pytest.skip(f"ecospy cannot load its library: {err}")
+    return EcosSimulation
+
+
+def test_shipped_ssd_runs_unchanged_in_ecos_with_the_same_trajectories(fmus):
+    EcosSimulation = _ecos_simulation()
+    ours = run_scenario(Scenario(path=None, system=SYSTEM, stop_time=N * H, step_size=H,
+                                 start_values=dict(START))).results
+    targets = {"u1": "motor::u1", "u2": "motor::u2", "q1_start": "arm::q1_start",
+               "q2_start": "arm::q2_start"}
+    with EcosSimulation(step_size=H, ssp_path=str(SYSTEM)) as sim:
+        for key, name in targets.items():
+            sim.set_real(name, START[key])
+        sim.init()
+        rows = []
+        for _ in range(N):
+            sim.step(1)
+            rows.append([sim.get_real(f"{i}::{v}") for i, v in SIGNALS.values()])
+        sim.terminate()
+    theirs = np.array(rows)
+    for j, name in enumerate(SIGNALS):
+        a = ours[name][1:]
+        assert np.max(np.abs(a - theirs[:, j])) <= 1e-9 * max(1.0, np.max(np.abs(a))), name
