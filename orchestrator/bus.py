@@ -35,6 +35,7 @@ class Port:
         self.in_vrs, self.in_buf = s.real_port(self.in_names)
         self.n_out, self.n_in = len(self.out_names), len(self.in_names)
         self.out_np = np.ctypeslib.as_array(self.out_buf) if self.n_out else np.zeros(0)
+        self.in_np = np.ctypeslib.as_array(self.in_buf) if self.n_in else np.zeros(0)
 
     def load_inputs(self):
         """Fill the input array with the FMU's current input values (its start values)."""

@@ -42,7 +42,13 @@ def _build(args) -> int:
 
 
 def _default_output_dir(scenario) -> Path:
-    return Path("out") / scenario.name
+    """out/<name>, or out/<name>-2, -3, ... : a default never overwrites an earlier run."""
+    base = Path("out") / scenario.name
+    out, n = base, 1
+    while (out / "results.csv").exists():
+        n += 1
+        out = base.with_name(f"{base.name}-{n}")
+    return out
 
 
 def _run(args) -> int:
@@ -197,7 +203,8 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="start value (instance.variable or system parameter) or "
                         "controller.parameter; repeatable")
-    r.add_argument("--output-dir", type=Path, help="default: out/<scenario name>")
+    r.add_argument("--output-dir", type=Path,
+                   help="default: out/<scenario name> (out/<name>-2 ... if that holds a run)")
     r.add_argument("--no-plots", action="store_true")
     r.add_argument("--stepper", choices=["auto", "native", "python"], default="auto",
                    help="native: the exchange loop in C (default when a C compiler is "

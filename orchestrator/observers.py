@@ -71,6 +71,16 @@ class TimeSeriesRecorder(Observer):
                 self._names.append(n)
                 self._columns.append(width)
                 width += 1
+        else:  # open loop: the system inputs hold their start values; record them too
+            for p in bus.ports.values():
+                if p.n_in:
+                    self._groups.append(p.in_np)
+                    for name, targets in bus.command_targets.items():
+                        for dst, di, f, o in targets[:1]:
+                            if dst is p.in_buf and name not in self._names:
+                                self._names.append(name)  # target = f u + o
+                                self._columns.append((width + di, 1.0 / f, -o / f))
+                    width += p.n_in
         self._data = np.full((n_steps // self.every + 2, width), np.nan)
         self._n_steps = n_steps
         self.native_spec = self._layout(width)

@@ -68,3 +68,35 @@ def test_info_and_version(fmus, capsys, motor_fmu):
     assert "canGetAndSetFMUstate=True" in text and "N.m/A" in text
     assert main(["info", str(SCENARIOS / "systems" / "motor_arm")]) == 0
     assert "motor.tau1" in capsys.readouterr().out
+
+
+def test_an_ssp_archive_with_its_fmus_inside_runs(fmus, tmp_path):
+    import zipfile
+
+    import numpy as np
+    from robocosim.orchestrator.execution import run_scenario
+    from robocosim.orchestrator.scenario import Scenario
+
+    ssd = (SCENARIOS / "systems" / "motor_arm" / "SystemStructure.ssd").read_text()
+    ssd = ssd.replace("../../../fmus/build/", "resources/")
+    ssp = tmp_path / "motor_arm.ssp"
+    with zipfile.ZipFile(ssp, "w") as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        z.write(fmus["Motor"], "resources/Motor.fmu")
+        z.write(fmus["TwoLinkArm"], "resources/TwoLinkArm.fmu")
+    def run(system):
+        return run_scenario(Scenario(path=None, system=system, stop_time=0.01, step_size=1e-3,
+                                     start_values={"u1": 2.0})).results
+
+    packed, folder = run(ssp), run(SCENARIOS / "systems" / "motor_arm")
+    assert len(packed) == 11 and packed["i1"][-1] > 0.1
+    for name in folder.dtype.names:
+        assert np.array_equal(packed[name], folder[name]), name
+
+
+def test_default_output_folder_never_overwrites_an_earlier_run(fmus, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    args = ["run", str(SCENARIOS / "torque_rigid_arm.toml"), "--stop-time", "0.01", "--no-plots"]
+    assert main(args) == 0 and main(args) == 0
+    assert (tmp_path / "out" / "torque_rigid_arm" / "results.csv").exists()
+    assert (tmp_path / "out" / "torque_rigid_arm-2" / "results.csv").exists()
