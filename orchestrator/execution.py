@@ -167,6 +167,9 @@ class Execution:
         sc = self.scenario
         h, t0 = sc.step_size, sc.start_time
         n_steps = int(math.floor((sc.stop_time - t0) / h + 1e-9))
+        if abs(t0 + n_steps * h - sc.stop_time) > 1e-9 * max(1.0, abs(sc.stop_time)):
+            log.warning("stop time %g s is not a whole number of %g s steps from %g s: the run "
+                        "ends at t = %.10g s", sc.stop_time, h, t0, t0 + n_steps * h)
         wall0 = time.perf_counter()
         try:
             self._instantiate()
