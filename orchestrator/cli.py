@@ -72,6 +72,7 @@ def _run(args) -> int:
     scenario.apply_overrides(args.set or [])
     scenario.check()
     out = Path(args.output_dir) if args.output_dir else _default_output_dir(scenario)
+    out.mkdir(parents=True, exist_ok=True)  # fail before the run, not after it
     writer = RunFilesWriter(out, plots=not args.no_plots)
     observers = [writer]
     if args.progress or (args.progress is None and sys.stderr.isatty()):
@@ -273,6 +274,12 @@ def main(argv=None) -> int:
         if args.verbose:
             log.exception("failed")
         print(f"robocosim: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as err:  # a file that cannot be written, a scheduler that does not answer
+        if args.verbose:
+            log.exception("failed")
+        where = f"{err.filename}: " if getattr(err, "filename", None) else ""
+        print(f"robocosim: error: {where}{err.strerror or err}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("robocosim: interrupted", file=sys.stderr)
