@@ -21,6 +21,7 @@ class Motor3(Fmi3Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self.author, self.description = Motor3.author, Motor3.description  # base sets None
         self.register_units([Unit(name, **exp) for name, exp in _UNITS.items()])
         self.time = 0.0
         self.register_variable(Float64("time", causality=Fmi3Causality.independent,

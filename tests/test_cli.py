@@ -100,3 +100,12 @@ def test_default_output_folder_never_overwrites_an_earlier_run(fmus, tmp_path, m
     assert main(args) == 0 and main(args) == 0
     assert (tmp_path / "out" / "torque_rigid_arm" / "results.csv").exists()
     assert (tmp_path / "out" / "torque_rigid_arm-2" / "results.csv").exists()
+
+
+def test_an_output_folder_that_cannot_be_made_fails_before_the_run(fmus, tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code = main(["run", str(SCENARIOS / "torque_rigid_arm.toml"), "--stop-time", "0.01",
+                 "--output-dir", str(blocker / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "Not a directory" in err[0]
