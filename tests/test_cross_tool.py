@@ -89,3 +89,37 @@ def test_shipped_ssd_runs_unchanged_in_ecos_with_the_same_trajectories(fmus):
     for j, name in enumerate(SIGNALS):
         a = ours[name][1:]
         assert np.max(np.abs(a - theirs[:, j])) <= 1e-9 * max(1.0, np.max(np.abs(a))), name
+
+
+def test_fmus_run_in_a_non_python_host_with_libpython_preloaded(fmus, tmp_path):
+    """The ecos command-line tool (C++) runs the shipped SSD; robocosim is not importable."""
+    import os
+    import subprocess
+    import sysconfig
+    from pathlib import Path
+
+    _ecos_simulation()  # skips without ecospy or libtbb12
+    import ecospy
+
+    ecos = Path(ecospy.__file__).parent / "binaries" / "ecos"
+    libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY")
+    if not libpython.exists():
+        pytest.skip(f"no shared libpython at {libpython}")
+    numpy_only = tmp_path / "pythonpath"
+    numpy_only.mkdir()
+    (numpy_only / "numpy").symlink_to(Path(np.__file__).parent)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    env.update(LD_PRELOAD=str(libpython), PYTHONPATH=str(numpy_only), PYTHONNOUSERSITE="1")
+    done = subprocess.run([str(ecos), "simulate", "--path", str(SYSTEM), "--stopTime", "0.05",
+                           "--stepSize", "0.001", "--noParallel"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    lines = (tmp_path / "motor_arm.csv").read_text().splitlines()
+    header = [h.strip() for h in lines[0].split(",")]
+    rows = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    t, ecos_q2 = rows[:, header.index("time")], rows[:, header.index("arm::q2[REAL]")]
+    ours = run_scenario(Scenario(path=None, system=SYSTEM, stop_time=0.05, step_size=1e-3))
+    r = ours.results
+    assert len(t) >= 40 and np.max(np.abs(r["q2"])) > 1e-3  # the arm moved under g and Td
+    ours_q2 = np.interp(t, r["time"], r["q2"])  # on ecos's time points
+    assert np.max(np.abs(ecos_q2 - ours_q2)) <= 2e-6  # the CSV has 6 decimals
