@@ -133,3 +133,18 @@ def test_sweep_survives_a_killed_worker_with_every_run_once(dask_cluster, tmp_pa
     keys = [r["run_key"] for r in rows]
     assert sorted(keys) == sorted(expected) and len(keys) == len(set(keys)) == 16
     assert all(r["status"] == "ok" for r in rows)
+
+
+def test_a_run_takes_its_axes_start_values_controller_parameters_and_controller(fmus):
+    from robocosim.orchestrator.sweep import run_one
+
+    plan = SweepPlan(SIM2, [2e-4], controllers=[None, "joint_space"],
+                     params={"controller.lambda": [4.0, 8.0]}, stop_time=0.05)
+    rows = {(s["controller"], s["params"]): run_one(s) for s in plan.specs()}
+    assert len(rows) == 4 and all(r["status"] == "ok" for r in rows.values())
+    assert all(r["steps"] == 250 for r in rows.values())  # 0.05 s at 0.2 ms
+    errors = {k: r["max_task_error_mm"] for k, r in rows.items()}
+    assert len(set(errors.values())) == 4  # every axis changed the run
+    joint = [v for (c, _), v in errors.items() if c == "joint_space"]
+    task = [v for (c, _), v in errors.items() if c == ""]
+    assert min(joint) > 5 * max(task)  # the joint-space law keeps the 0.0909 |X_d| error
