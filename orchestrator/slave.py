@@ -219,6 +219,7 @@ class Fmi2Slave:
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
             if _ONCE_PER_PROCESS.get(self.model_description.guid) == self.name:
                 del _ONCE_PER_PROCESS[self.model_description.guid]
+            _FMI3_NAMES.pop(self.component or 0, None)
 
 
 def _log_message3(env, status, category, message):
