@@ -219,15 +219,6 @@ class Fmi2Slave:
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
             if _ONCE_PER_PROCESS.get(self.model_description.guid) == self.name:
                 del _ONCE_PER_PROCESS[self.model_description.guid]
-            _FMI3_NAMES.pop(self.component or 0, None)
-
-
-def _log_message3(env, status, category, message):
-    name = _FMI3_NAMES.get(env or 0, "?")
-    _log_message(None, name.encode(), status, category, message)
-
-
-_FMI3_NAMES: dict[int, str] = {}
 
 
 class Fmi3Slave(Fmi2Slave):
@@ -255,13 +246,17 @@ class Fmi3Slave(Fmi2Slave):
             self._fmu = FMU3Slave(guid=md.guid, unzipDirectory=self._unzip_dir,
                                   modelIdentifier=md.coSimulation.modelIdentifier,
                                   instanceName=instance_name)
-            self._fmu.instantiate(loggingOn=logging_on, logMessage=_log_message3)
+            label = instance_name.encode()  # fmpy passes no instance environment: bind the name
+
+            def log_message(env, status, category, message):
+                _log_message(env, label, status, category, message)
+
+            self._fmu.instantiate(loggingOn=logging_on, logMessage=log_message)
         except Exception as err:
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
             raise FmuError(f"{self.path}: cannot instantiate '{instance_name}': {err}") from None
         f = self._fmu._functions
         self.component = self._fmu.component
-        _FMI3_NAMES[self.component or 0] = instance_name
         get, set_, step = f["fmi3GetFloat64"], f["fmi3SetFloat64"], f["fmi3DoStep"]
         flags = [ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool()]
         last = ctypes.c_double()
