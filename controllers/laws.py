@@ -34,6 +34,8 @@ class PaperLaw(DiscreteController):
         "length_factor": 1.1, "motor_factor": 0.9, "dynamics": "none", "elbow": "up",
         "path_centre": [0.8, 1.0], "path_radius": 0.2, "path_period": 2.0,
         "robust_form": "boundary", "nu": 0.0,
+        # saturation of the commands (V, or N m for the torque law); off as in the paper
+        "command_limit": float("inf"),
     }
 
     def __init__(self, dt: float, **params):
@@ -52,9 +54,19 @@ class PaperLaw(DiscreteController):
             dynamics=p["dynamics"], elbow=p["elbow"],
             path=Circle(cx, cy, float(p["path_radius"]), float(p["path_period"])))
         self.form, self.nu = p["robust_form"], float(p["nu"])
+        self.limit = float(p["command_limit"])
+        if not self.limit > 0.0:
+            raise ValueError(f"command_limit = {self.limit} must be > 0 (inf: no saturation)")
 
     def describe(self) -> dict:
         return {"name": self.name, "dt": self.dt, **self.params}
+
+    def _saturate(self, u):
+        """Commands clipped to +-command_limit (a drive's limit, NOTES.md); off by default."""
+        m = self.limit
+        if m == float("inf"):
+            return u
+        return (min(m, max(-m, u[0])), min(m, max(-m, u[1])))
 
     def _robust(self, s1, s2, delta, eps):
         return robust_term(s1, s2, delta, eps, self.form, self.nu)
@@ -147,7 +159,7 @@ class JointSpaceVoltageLaw(VoltageLaw):
         n1, n2 = self._robust(s1, s2, self.delta_n, self.eps_n)  # eq. (27)
         f1, f2 = self.nominal.dynamics_current((q1, q2), (w1, w2), r, dr)
         i_d = (f1 + self.lam * s1 + n1, f2 + self.lam * s2 + n2)  # eq. (13)
-        u = self._voltage(i_d, (i1, i2), (w1, w2))  # eq. (16)
+        u = self._saturate(self._voltage(i_d, (i1, i2), (w1, w2)))  # eq. (16)
         return u, (Xd[0], Xd[1], qd1, qd2, i_d[0], i_d[1])
 
     def initial_state(self, true_lengths):
@@ -175,7 +187,7 @@ class TaskSpaceVoltageLaw(VoltageLaw):
         n1, n2 = self._robust(s1, s2, self.delta_n, self.eps_n)  # eq. (44)
         f1, f2 = self.nominal.dynamics_current((q1, q2), (w1, w2), r, dr)
         i_d = (f1 + self.lam * s1 + n1, f2 + self.lam * s2 + n2)  # eq. (39)
-        u = self._voltage(i_d, (i1, i2), (w1, w2))  # eq. (16)
+        u = self._saturate(self._voltage(i_d, (i1, i2), (w1, w2)))  # eq. (16)
         Xd, q_hat = ref[0], ref[3]
         return u, (Xd[0], Xd[1], q_hat[0], q_hat[1], i_d[0], i_d[1])
 
@@ -211,7 +223,7 @@ class TorqueTaskSpaceLaw(PaperLaw):
 
     def step(self, t, y):
         tau, ref = self.torque(t, y)
-        return tau, (ref[0][0], ref[0][1], ref[3][0], ref[3][1])
+        return self._saturate(tau), (ref[0][0], ref[0][1], ref[3][0], ref[3][1])
 
     def initial_state(self, true_lengths):
         return self._task_initial_state(true_lengths)
@@ -239,7 +251,7 @@ class TorqueLawOnMotors(TorqueTaskSpaceLaw):
 
     def step(self, t, y):
         tau, ref = self.torque(t, y)
-        u = (tau[0] / self.k_tau[0], tau[1] / self.k_tau[1])  # eq. (51)
+        u = self._saturate((tau[0] / self.k_tau[0], tau[1] / self.k_tau[1]))  # eq. (51)
         return u, (ref[0][0], ref[0][1], ref[3][0], ref[3][1],
                    tau[0] / self.H[0], tau[1] / self.H[1])
 

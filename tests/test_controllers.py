@@ -73,3 +73,15 @@ def test_knowing_the_nominal_arm_dynamics_improves_tracking(fmus, case, metric):
     sc.controller_parameters["dynamics"] = "nominal"
     informed = compute_metrics(run_scenario(sc))[metric]
     assert informed < 0.9 * blind
+
+
+def test_voltage_saturation_is_off_by_default_and_clips_when_set(fmus):
+    sc = load_scenario(SCENARIOS / "sim2_task_space.toml").copy(stop_time=0.2)
+    free = run_scenario(sc).results
+    assert np.max(np.abs(free["u2"])) > 30.0  # the start-up transient of Fig. 11
+    sc.controller_parameters["command_limit"] = 24.0  # a 24 V drive
+    limited = run_scenario(sc)
+    assert limited.completed
+    assert np.max(np.abs(limited.results["u1"])) <= 24.0
+    assert np.max(np.abs(limited.results["u2"])) <= 24.0
+    assert compute_metrics(limited)["final_task_error_mm"] < 10.0  # still tracks
