@@ -163,9 +163,13 @@ def _sweep(args) -> int:
     client, cluster = make_client(args.scheduler, args.workers)
     try:
         run_sweep(plan, Path(args.output_dir), client,
-                  Stability(args.stable_task_error_mm, args.stable_voltage_V),
+                  Stability(args.stable_task_error_mm, args.stable_voltage_V,
+                            args.stable_current_error_A),
                   None if args.no_bisect else args.bisect_tol)
     finally:
+        import logging
+
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)  # shutdown chatter
         client.close()
         if cluster is not None:
             cluster.close()
@@ -247,7 +251,9 @@ def make_parser() -> argparse.ArgumentParser:
                     help="relative tolerance of the maximum stable step (default 0.1)")
     sw.add_argument("--no-bisect", action="store_true")
     sw.add_argument("--stable-task-error-mm", type=float, default=200.0)
-    sw.add_argument("--stable-voltage-V", type=float, default=1000.0)
+    sw.add_argument("--stable-voltage-V", type=float, default=200.0)
+    sw.add_argument("--stable-current-error-A", type=float, default=1.0,
+                    help="after the first 50 ms (default 1 A)")
     sw.set_defaults(func=_sweep)
 
     c = sub.add_parser("check", help="compatibility report of a scenario's FMUs, before a run "

@@ -127,7 +127,25 @@ def evaluate_claims(m: dict) -> list[dict]:
     ]
 
 
-def _markdown(claims, metrics, figures, cosim_error) -> str:
+STUDY_STEPS = (1e-4, 2e-4, 3e-4, 5e-4)  # s: NOTES.md asks for the effect of larger steps
+
+
+def step_study(scenario_dir: Path) -> list[dict]:
+    """Simulations 1 and 2 with the step (and controller period) made larger."""
+    rows = []
+    for case in ("sim1_joint_space", "sim2_task_space"):
+        for h in STUDY_STEPS:
+            sc = load_scenario(scenario_dir / f"{case}.toml").copy(step_size=h,
+                                                                  controller_period=h)
+            m = compute_metrics(run_scenario(sc))
+            rows.append({"case": case, "step_s": h, "completed": m["completed"],
+                         "max_task_error_mm": m["max_task_error_mm"],
+                         "max_voltage_V": m["max_voltage_V"],
+                         "max_current_error_after_50ms_A": m["max_current_error_after_50ms_A"]})
+    return rows
+
+
+def _markdown(claims, metrics, figures, cosim_error, study=()) -> str:
     lines = ["# Reproduction of Section 5", "",
              "Produced by `robocosim reproduce`; every number below comes from that run.", "",
              "| claim | paper | robocosim | holds |", "|---|---|---|---|"]
@@ -149,6 +167,20 @@ def _markdown(claims, metrics, figures, cosim_error) -> str:
         lines.append(f"| {case} | {f('max_task_error_mm')} | {f('rms_task_error_mm')} | "
                      f"{f('max_joint_error_mrad')} | {f('max_voltage_V', '.1f')} | "
                      f"{f('max_current_A')} | {m['completed']} |")
+    if study:
+        lines += ["", "## The communication step (NOTES.md: report the effect of larger values)",
+                  "", "Step and controller period together; Jacobi. `robocosim sweep` goes "
+                  "further (bisection of the largest stable step).", "",
+                  "| case | step [ms] | max task error [mm] | max abs u [V] | "
+                  "max current error after 50 ms [A] |", "|---|---|---|---|---|"]
+        for r in study:
+            def g(key, fmt, r=r):
+                v = r[key]
+                return "-" if v is None else format(v, fmt)
+
+            lines.append(f"| {r['case']} | {1e3 * r['step_s']:g} | {g('max_task_error_mm', '.2f')}"
+                         f" | {g('max_voltage_V', '.1f')} | "
+                         f"{g('max_current_error_after_50ms_A', '.3f')} |")
     lines += ["", "## Figures", ""]
     lines += [f"- Fig. {n}: `{p.name}`" for n, p in figures]
     lines += ["", "## Assumptions (where the paper is silent; ../shared/paper/NOTES.md)", ""]
@@ -177,11 +209,13 @@ def reproduce(output_dir, scenario_dir: Path | None = None, log=print) -> int:
         path = out / f"fig{n:02d}_{case}_{kind}.png"
         figures.append((n, _figure(n, kind, results[case], path, caption)))
     claims = evaluate_claims(metrics)
+    study = step_study(scenario_dir)
     report = {"claims": claims, "metrics": metrics, "cosim_error_mm": cosim_error,
-              "assumptions": ASSUMPTIONS,
+              "step_study": study, "assumptions": ASSUMPTIONS,
               "figures": {f"fig{n:02d}": p.name for n, p in figures}}
     (out / "reproduction.json").write_text(json.dumps(report, indent=2) + "\n")
-    (out / "reproduction.md").write_text(_markdown(claims, metrics, figures, cosim_error))
+    (out / "reproduction.md").write_text(_markdown(claims, metrics, figures, cosim_error,
+                                                   study))
     for c in claims:
         log(f"  [{'ok' if c['holds'] else 'NO'}] {c['claim']}: paper {c['paper']}, "
             f"ours {c['ours']}")

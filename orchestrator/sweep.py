@@ -9,9 +9,12 @@ configuration is found by bisection between its largest stable and smallest
 unstable step, to a relative tolerance.
 
 A run is *stable* when it completed, every metric is finite, its maximum
-task error is at most ``max_task_error_mm`` and its largest voltage at most
-``max_voltage_V`` (defaults 200 mm and 1000 V: a diverging loop leaves both
-far behind within a fraction of a second).
+task error is at most ``max_task_error_mm`` (200 mm), its largest voltage at
+most ``max_voltage_V`` (200 V) and, where it has motor currents, its current
+error after the first 50 ms at most ``max_current_error_A`` (1 A). The paper's
+runs at 0.1 ms stay far inside (5.8 mm, 71 V, 0.03 A for Simulation 2); a
+current loop that starts to oscillate at a longer step breaks the voltage and
+current bounds well before the task error grows.
 """
 
 from __future__ import annotations
@@ -40,17 +43,21 @@ COLUMNS = ("run_key", "status", "stable", "error", *AXES, *METRICS, "worker")
 @dataclass(frozen=True)
 class Stability:
     max_task_error_mm: float = 200.0
-    max_voltage_V: float = 1000.0
+    max_voltage_V: float = 200.0
+    max_current_error_A: float = 1.0
 
     def __call__(self, row: dict) -> bool:
         if row.get("status") != "ok":
             return False
         try:
-            err, volt = float(row["max_task_error_mm"]), float(row["max_voltage_V"] or 0.0)
+            err = float(row["max_task_error_mm"])
+            volt = float(row.get("max_voltage_V") or 0.0)
+            cur = float(row.get("max_current_error_after_50ms_A") or 0.0)
         except (TypeError, ValueError):
             return False
-        return (math.isfinite(err) and math.isfinite(volt) and err <= self.max_task_error_mm
-                and volt <= self.max_voltage_V)
+        return (all(math.isfinite(v) for v in (err, volt, cur))
+                and err <= self.max_task_error_mm and volt <= self.max_voltage_V
+                and cur <= self.max_current_error_A)
 
 
 def run_key(spec: dict) -> str:
@@ -66,12 +73,17 @@ def config_of(row: dict) -> tuple:
 
 def run_one(spec: dict) -> dict:
     """One run, in whichever process the engine gives it; never raises."""
+    import logging
+
     from .execution import run_scenario
     from .metrics import compute_metrics
     from .scenario import load_scenario
 
     row = {k: spec.get(k) for k in AXES}
     row.update(run_key=spec["run_key"], worker=f"{os.uname().nodename}:{os.getpid()}")
+    quiet = logging.getLogger("robocosim")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)  # what a run would log is in its row
     try:
         sc = load_scenario(spec["scenario"])
         sc.step_size = spec["step_size"]
@@ -93,6 +105,8 @@ def run_one(spec: dict) -> dict:
         row["error"] = "" if m["completed"] else m["stop_reason"]
     except Exception as err:  # a run that cannot even start is a row too
         row.update(status="error", error=f"{type(err).__name__}: {err}")
+    finally:
+        quiet.setLevel(level)
     return row
 
 
@@ -315,7 +329,9 @@ def write_summary(out: Path, plan, table: RunTable, max_stable: dict, stable, to
                      "stable_step_vs_jacobi_zoh": gain,
                      f"task_error_at_{step:g}s_vs_jacobi_zoh": error_ratio})
     definition = {"completed": True, "max_task_error_mm <=": stable.max_task_error_mm,
-                  "max_voltage_V <=": stable.max_voltage_V, "bisection_rel_tol": tol}
+                  "max_voltage_V <=": stable.max_voltage_V,
+                  "max_current_error_after_50ms_A <=": stable.max_current_error_A,
+                  "bisection_rel_tol": tol}
     (out / "max_stable_step.json").write_text(json.dumps(
         {"stable_means": definition, "configurations": rows}, indent=2) + "\n")
     with (out / "max_stable_step.csv").open("w", newline="") as f:

@@ -32,7 +32,7 @@ def local_client(fmus):
 
 
 def test_grid_rows_carry_every_axis_and_metric_and_a_rerun_skips_them(local_client, tmp_path):
-    plan = SweepPlan(SIM2, [1e-4, 2e-4], algorithms=["jacobi", "gauss-seidel"],
+    plan = SweepPlan(SIM2, [5e-5, 1e-4], algorithms=["jacobi", "gauss-seidel"],
                      params={"arm.substeps": [1, 0]}, stop_time=0.05)
     run_sweep(plan, tmp_path, local_client, bisect_tol=None, progress=False)
     rows = _rows(tmp_path)
