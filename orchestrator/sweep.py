@@ -320,7 +320,7 @@ def write_summary(out: Path, plan, table: RunTable, max_stable: dict, stable, to
         mine = [r for r in all_rows if config_of(r) == c]
         errors = [r["error"] for r in mine if r["status"] == "error"]
         if len(errors) == len(mine):  # every run refused: say why, not "< h_min"
-            verdict = "n/a: " + errors[0][:70]
+            verdict, hs, hu = "n/a: " + errors[0][:70], None, None
         else:
             verdict = (f"< {min(plan.step_sizes):g}" if hs is None else
                        (f">= {hs:g}" if hu is None else f"{hs:.4g}"))
