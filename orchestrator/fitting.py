@@ -170,9 +170,10 @@ def capability_rows(md, scenario, any_interpolates=True):
     for flag, use in FLAG_USES.items():
         value = getattr(cs, flag, None)
         problem = note = None
-        if flag == "canGetAndSetFMUstate" and getattr(scenario, "step_rejection", False) \
-                and not value:
-            problem = f"{cs.modelIdentifier}: {flag} is false, but the scenario asks for {use}"
+        if flag in ("canGetAndSetFMUstate", "canHandleVariableCommunicationStepSize") \
+                and getattr(scenario, "step_rejection", False) and not value:
+            problem = (f"{cs.modelIdentifier}: {flag} is false, but the scenario asks for "
+                       "step rejection and retry with a smaller step")
         if flag == "canInterpolateInputs" and wants_derivatives and not value:
             if any_interpolates:
                 note = "gets its inputs held (zero-order hold)"
