@@ -130,13 +130,16 @@ class SignalBus:
             port.out_names.append(var)
         return self._out_index[key]
 
+    def _require(self, names, table, what):
+        missing = [n for n in names if n not in table]
+        if missing:
+            raise ScenarioError(f"system {self.system.path} has no {what} connector(s) "
+                                f"{', '.join(missing)} the controller needs "
+                                f"(it has: {', '.join(table) or 'none'})")
+
     def measurement_reader(self, names):
         """A function returning the system outputs `names` as a tuple of floats."""
-        missing = [n for n in names if n not in self.measurement_sources]
-        if missing:
-            raise ScenarioError(f"system {self.system.path} has no output connector(s) "
-                                f"{', '.join(missing)} that the controller reads "
-                                f"(it has: {', '.join(self.measurement_sources) or 'none'})")
+        self._require(names, self.measurement_sources, "output")
         sources = [self.measurement_sources[n] for n in names]
         if all(f == 1.0 and o == 0.0 for _, _, f, o in sources):
             pairs = [(src, si) for src, si, _, _ in sources]
@@ -145,11 +148,7 @@ class SignalBus:
 
     def command_writer(self, names):
         """A function writing the system inputs `names` from a sequence of floats."""
-        missing = [n for n in names if n not in self.command_targets]
-        if missing:
-            raise ScenarioError(f"system {self.system.path} has no input connector(s) "
-                                f"{', '.join(missing)} that the controller drives "
-                                f"(it has: {', '.join(self.command_targets) or 'none'})")
+        self._require(names, self.command_targets, "input")
         targets = [(j, dst, di, f, o) for j, n in enumerate(names)
                    for dst, di, f, o in self.command_targets[n]]
 

@@ -53,7 +53,6 @@ def _default_output_dir(scenario) -> Path:
 
 def _run(args) -> int:
     from .execution import run_scenario
-    from .metrics import compute_metrics
     from .observers import ProgressBar, RunFilesWriter
     from .scenario import load_scenario
     from .summary import print_summary
@@ -79,7 +78,7 @@ def _run(args) -> int:
         observers.append(ProgressBar())
     result = run_scenario(scenario, observers, logging_on=not args.no_fmu_logging,
                           stepper=args.stepper)
-    metrics = compute_metrics(result)
+    metrics = dict(writer.metrics)  # as written to metrics.json
     if args.reference:
         metrics = _add_reference(scenario, result, out, metrics, writer)
     print_summary(result, metrics, writer.files)

@@ -159,9 +159,9 @@ class RunFilesWriter(Observer):
 
     def __init__(self, output_dir, plots: bool = True):
         self.output_dir, self.plots = output_dir, plots
-        self.files = []
+        self.files, self.metrics = [], None
 
     def simulation_ended(self, result):
         from .outputs import write_run_files
 
-        self.files = write_run_files(result, self.output_dir, plots=self.plots)
+        self.files, self.metrics = write_run_files(result, self.output_dir, plots=self.plots)

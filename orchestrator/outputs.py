@@ -33,7 +33,8 @@ def run_metadata(result) -> dict:
     }
 
 
-def write_run_files(result, output_dir, plots: bool = True) -> list[Path]:
+def write_run_files(result, output_dir, plots: bool = True) -> tuple[list[Path], dict]:
+    """Write a run's files; returns them and the metrics written."""
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = [out / "results.csv", out / "metrics.json", out / "run.json"]
@@ -48,4 +49,4 @@ def write_run_files(result, output_dir, plots: bool = True) -> list[Path]:
             files += plot_run(result.results, out, title=result.scenario.name)
         except Exception as err:  # plots must never cost the user the numbers
             log.warning("plots not written: %s", err)
-    return files
+    return files, metrics

@@ -68,6 +68,7 @@ class Fmi2Slave:
     """An instantiated FMI 2.0 co-simulation FMU."""
 
     fmi_version = "2.0"
+    _STATE_CALLS = ("getFMUstate", "setFMUstate", "freeFMUstate")
 
     def __init__(self, path, instance_name: str, logging_on: bool = True):
         global _CALLBACKS
@@ -181,24 +182,24 @@ class Fmi2Slave:
 
     def get_real(self, names) -> list[float]:
         vrs, values = self.real_port(names)
-        self._check("fmi2GetReal", self._call("fmi2GetReal", "fmi2GetReal", vrs, len(names),
-                                              values))
+        self._check("getting " + ", ".join(names),
+                    self.raw_get_real(self.component, vrs, len(names), values))
         return list(values)
 
     def do_step(self, t: float, h: float) -> int:
         return self.raw_do_step(self.component, t, h, 1)
 
-    # -- state ----------------------------------------------------------------
+    # -- state (fmpy spells it FMUstate for FMI 2.0, FMUState for 3.0) ----------------
     def get_state(self):
         if not self.capabilities.canGetAndSetFMUstate:
             raise FmuError(f"{self.name}: FMU cannot get and set its state")
-        return self._fmu.getFMUstate()
+        return getattr(self._fmu, self._STATE_CALLS[0])()
 
     def set_state(self, state):
-        self._fmu.setFMUstate(state)
+        getattr(self._fmu, self._STATE_CALLS[1])(state)
 
     def free_state(self, state):
-        self._fmu.freeFMUstate(state)
+        getattr(self._fmu, self._STATE_CALLS[2])(state)
 
     # -- end --------------------------------------------------------------------
     def terminate(self):
@@ -230,6 +231,7 @@ class Fmi3Slave(Fmi2Slave):
     """
 
     fmi_version = "3.0"
+    _STATE_CALLS = ("getFMUState", "setFMUState", "freeFMUState")
 
     def __init__(self, path, instance_name: str, logging_on: bool = True):
         from fmpy import extract
@@ -299,21 +301,6 @@ class Fmi3Slave(Fmi2Slave):
             self.note_status(FATAL if "fatal" in str(err) else ERROR)
             raise FmuError(f"{self.name}: setting {name} = {value!r} failed: {err}") from None
 
-    def get_real(self, names) -> list[float]:
-        vrs, values = self.real_port(names)
-        self._check("fmi3GetFloat64", self.raw_get_real(self.component, vrs, len(names), values))
-        return list(values)
-
-    def get_state(self):
-        if not self.capabilities.canGetAndSetFMUstate:
-            raise FmuError(f"{self.name}: FMU cannot get and set its state")
-        return self._fmu.getFMUState()
-
-    def set_state(self, state):
-        self._fmu.setFMUState(state)
-
-    def free_state(self, state):
-        self._fmu.freeFMUState(state)
 
 
 def open_slave(path, instance_name: str, logging_on: bool = True):
