@@ -360,6 +360,44 @@ class EnergyObserver:
                                         "stepper): run with --stepper python")
         self.last = (k, t)
 
+    # -- the compiled controller loop (native/rcloop.c) meters the steps it runs itself:
+    # the same arithmetic, without a call into Python at every step
+    def native_spec(self) -> dict | None:
+        """The bonds' bus addresses, factors and offsets for rcloop.c (meter_* entries of
+        its state), or None when the meter does not meter (it is then left to Python)."""
+        import ctypes
+
+        if self.meter.unmetered is not None:
+            return None
+        sides = [s for b in self.meter.bonds
+                 for s in (b.effort_out, b.flow_in, b.effort_in, b.flow_out)]
+        double = ctypes.sizeof(ctypes.c_double)
+        self._native = {
+            "meter_src": (ctypes.c_void_p * len(sides))(
+                *[ctypes.addressof(s.buf) + s.index * double for s in sides]),
+            "meter_factor": (ctypes.c_double * len(sides))(*[s.k for s in sides]),
+            "meter_offset": (ctypes.c_double * len(sides))(*[s.o for s in sides]),
+            "meter_acc": (ctypes.c_double * 5)(),
+        }
+        spec = {name: ctypes.addressof(a) for name, a in self._native.items()}
+        spec["meter_n"] = len(self.meter.bonds)
+        return spec
+
+    def to_native(self) -> None:
+        """Before the compiled loop runs: the totals so far into its accumulator."""
+        m = self.meter
+        self._native["meter_acc"][:] = [m.abs_total, m.net_total, m.transferred, m.max_step,
+                                        float(m.exchanges)]
+
+    def from_native(self, k: int, t: float) -> None:
+        """After the compiled loop returned at point k (time t): its totals back, and k as
+        the last point seen (the Python loop's call at k is then a repeat)."""
+        m = self.meter
+        m.abs_total, m.net_total, m.transferred, m.max_step, exchanges = \
+            self._native["meter_acc"][:]
+        m.exchanges = int(exchanges)
+        self.last = (k, t)
+
 
 def attach_meter(execution):
     """The run's energy meter (None without power bonds): the algorithm's own when it meters

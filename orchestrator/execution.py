@@ -274,6 +274,7 @@ class Execution:
 
         from .native import load_loop
 
+        self._native_meters = []  # per-step observers the C loop runs itself
         module = load_loop()
         c, native = self.controller, self.native
         if module is None or native is None or c is None:
@@ -286,6 +287,14 @@ class Execution:
         def array(kind, values):
             return (kind * max(1, len(values)))(*values)
 
+        # per-step observers the C loop runs itself (the energy meter), and the others
+        metered = [o for o in per_step if self.scenario.controller_decimation() == 1
+                   and hasattr(o, "native_spec")][:1]
+        meter = metered[0].native_spec() if metered else None
+        if meter is None:
+            metered = []
+        self._native_meters = metered
+        per_step = [o for o in per_step if o not in metered]
         keep = {  # the ctypes arrays live as long as the execution
             "meas_src": array(ctypes.c_void_p, [ctypes.addressof(src) + si * double
                                                 for src, si, _, _ in sources]),
@@ -307,6 +316,7 @@ class Execution:
             meas_convert=int(not all(f == 1.0 and o == 0.0 for _, _, f, o in sources)),
             n_u=len(c.outputs), n_sig=len(c.signals), n_targets=len(targets),
             release_gil=int(not native.holds_gil), control=c.step, stop=self.stop_requests,
+            **(meter or {"meter_n": 0}),
             after=(None if not per_step else per_step[0].step_complete if len(per_step) == 1
                    else lambda k, t: [o.step_complete(k, t) for o in per_step]))
         return module.run, state
@@ -355,6 +365,8 @@ class Execution:
                     if k_end > k:
                         for obs in per_step:  # point k, where the C loop takes over (again)
                             obs.step_complete(k, t0 + k * h)
+                        for obs in self._native_meters:
+                            obs.to_native()
                         try:
                             k, status, payload = fast[0](fast[1], k, k_end)
                         except Exception as err:
@@ -367,6 +379,9 @@ class Execution:
                             k = call.k0
                             t = t0 + k * h
                             raise
+                        finally:  # the steps the C loop metered, up to point k
+                            for obs in self._native_meters:
+                                obs.from_native(k, t0 + k * h)
                         if status == 1:  # the native stepper failed at point k
                             t = t0 + k * h
                             after_step = native.failure.call in (0, 3)

@@ -79,16 +79,18 @@ def test_residual_is_first_order_in_the_step(fmus):
 
 
 def test_native_and_python_steppers_meter_the_same_residual(fmus):
-    """Simulation 2 samples every step, so the native stepper comes back to Python at each
-    point and the meter reads the same bus."""
+    """Simulation 2 samples every step: the compiled controller loop (rcloop.c) meters the
+    steps it runs itself, the Python loop those around its hand-overs (the recorder's
+    flushes every 1000 steps); the totals equal the Python stepper's to the last bit, and
+    every step is metered once."""
     from conftest import _missing_native_stepper
 
     if _missing_native_stepper():
         pytest.skip(_missing_native_stepper())
-    runs = {s: run_scenario(sim2(0.02, 1e-4), stepper=s) for s in ("python", "native")}
+    runs = {s: run_scenario(sim2(0.25, 1e-4), stepper=s) for s in ("python", "native")}
     assert runs["native"].stepper == "native"
     a, b = (runs[s].algorithm_stats for s in ("python", "native"))
-    assert a == b and a["energy_residual_J"] > 0
+    assert a == b and a["energy_residual_J"] > 0 and a["energy_exchanges"] == 2500
 
 
 def test_a_native_stepper_asked_for_between_samples_says_it_did_not_meter(fmus):

@@ -11,6 +11,10 @@
  * sequences of finite floats of the right lengths (handed back as is, the controller is
  * not called again), an exception (k left in call->k0), a failing FMU call.
  *
+ * The energy meter (energy.py's EnergyMeter.exchange, operation for operation) runs here
+ * too after each step when state["meter_n"] > 0: its bonds' values are read from the bus
+ * and its totals kept in state["meter_acc"] (energy.py copies them in and out).
+ *
  * run(state, k_begin, k_end) -> (k, status, payload); state["after"]: see below
  *   status 0: reached k_end, or a stop request was seen before point k
  *   status 1: the native stepper failed at point k (its failure record says how)
@@ -34,6 +38,39 @@ typedef struct { /* the native stepper's rc_call, as stepper.c declares it */
     void *fail;
 } rc_call;
 
+/* One exchange of the power bonds after a step of length hx (energy.py _compile_powers and
+ * EnergyMeter.exchange): value = k v (if k != 1) + o (if o != 0); per bond
+ * x = e_X f_held, r = e_held f_Y - x; sums left to right as Python's a + b + c.
+ * src/fk/fo hold 4 entries a bond: effort_out, flow_in, effort_in, flow_out.
+ * acc: abs_total, net_total, transferred, max_step, exchanges. */
+static void meter_exchange(long n, double **src, const double *fk, const double *fo,
+                           double *acc, double hx) {
+    double step_abs = 0.0, net = 0.0, transferred = 0.0;
+    for (long j = 0; j < n; j++) {
+        double v[4];
+        for (int s = 0; s < 4; s++) {
+            long m = 4 * j + s;
+            double x = *src[m];
+            if (fk[m] != 1.0) x = fk[m] * x;
+            if (fo[m] != 0.0) x = x + fo[m];
+            v[s] = x;
+        }
+        double x = v[0] * v[1];
+        double r = v[2] * v[3] - x;
+        if (j == 0) {
+            step_abs = fabs(r); net = r; transferred = fabs(x);
+        } else {
+            step_abs += fabs(r); net += r; transferred += fabs(x);
+        }
+    }
+    step_abs *= hx;
+    acc[0] += step_abs;
+    acc[1] += net * hx;
+    acc[2] += transferred * hx;
+    if (step_abs > acc[3]) acc[3] = step_abs;
+    acc[4] += 1.0;
+}
+
 static int as_long(PyObject *o, const char *key, long *out) {
     PyObject *v = PyDict_GetItemString(o, key);
     if (!v) { PyErr_Format(PyExc_KeyError, "%s", key); return -1; }
@@ -50,7 +87,7 @@ static void *as_pointer(PyObject *o, const char *key) {
 /* state: a dict of addresses and counts made by execution.py (see _fast_loop there) */
 static PyObject *run(PyObject *self, PyObject *args) {
     PyObject *state, *control, *stop;
-    long k, k_end, decimation, n_meas, n_u, n_sig, n_targets, release, convert;
+    long k, k_end, decimation, n_meas, n_u, n_sig, n_targets, release, convert, meter_n;
     if (!PyArg_ParseTuple(args, "Oll", &state, &k, &k_end)) return NULL;
     rc_call *call = (rc_call *)as_pointer(state, "call");
     run_fn run_native = (run_fn)as_pointer(state, "run");
@@ -67,8 +104,20 @@ static PyObject *run(PyObject *self, PyObject *args) {
     if (as_long(state, "decimation", &decimation) || as_long(state, "n_meas", &n_meas)
         || as_long(state, "n_u", &n_u) || as_long(state, "n_sig", &n_sig)
         || as_long(state, "n_targets", &n_targets) || as_long(state, "release_gil", &release)
-        || as_long(state, "meas_convert", &convert))
+        || as_long(state, "meas_convert", &convert) || as_long(state, "meter_n", &meter_n))
         return NULL;
+    double **meter_src = NULL, *meter_k = NULL, *meter_o = NULL, *meter_acc = NULL;
+    if (meter_n > 0) {
+        meter_src = (double **)as_pointer(state, "meter_src");
+        meter_k = (double *)as_pointer(state, "meter_factor");
+        meter_o = (double *)as_pointer(state, "meter_offset");
+        meter_acc = (double *)as_pointer(state, "meter_acc");
+        if (PyErr_Occurred()) return NULL;
+        if (decimation != 1) { /* it meters exchanges of one step only (energy.py) */
+            PyErr_SetString(PyExc_ValueError, "meter_n > 0 needs decimation 1");
+            return NULL;
+        }
+    }
     control = PyDict_GetItemString(state, "control");
     stop = PyDict_GetItemString(state, "stop");
     /* after(k, t) at every point the native stepper reaches: observers that must see every
@@ -154,6 +203,9 @@ static PyObject *run(PyObject *self, PyObject *args) {
             return Py_BuildValue("(liO)", k + done, 1, Py_None);
         }
         k += chunk;
+        if (meter_n > 0) /* chunk is 1: the step from t_k-1 to t_k, as the observer's t - t0 */
+            meter_exchange(meter_n, meter_src, meter_k, meter_o, meter_acc,
+                           (t0 + k * h) - (t0 + (k - 1) * h));
         if (after != Py_None) {
             PyObject *r = PyObject_CallFunction(after, "ld", k, t0 + k * h);
             if (!r) return NULL;
