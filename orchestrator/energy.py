@@ -362,7 +362,7 @@ class EnergyObserver:
 
     # -- the compiled controller loop (native/rcloop.c) meters the steps it runs itself:
     # the same arithmetic, without a call into Python at every step
-    def native_spec(self) -> dict | None:
+    def native_meter_spec(self) -> dict | None:
         """The bonds' bus addresses, factors and offsets for rcloop.c (meter_* entries of
         its state), or None when the meter does not meter (it is then left to Python)."""
         import ctypes

@@ -289,8 +289,8 @@ class Execution:
 
         # per-step observers the C loop runs itself (the energy meter), and the others
         metered = [o for o in per_step if self.scenario.controller_decimation() == 1
-                   and hasattr(o, "native_spec")][:1]
-        meter = metered[0].native_spec() if metered else None
+                   and hasattr(o, "native_meter_spec")][:1]
+        meter = metered[0].native_meter_spec() if metered else None
         if meter is None:
             metered = []
         self._native_meters = metered

@@ -367,3 +367,18 @@ def test_cli_runs_ecco_and_writes_its_stats(fmus, tmp_path, capsys):
     run = json.loads((out / "run.json").read_text())  # what ran: the defaults filled in
     assert run["algorithm"] == "ecco" and run["power_bonds"][1] == ["motor.tau2", "arm.qd2"]
     assert run["ecco"]["min_step"] == pytest.approx(1e-6) and run["ecco"]["max_step"] == 1e-4
+
+
+def test_the_compiled_loop_meters_a_run_without_a_recorder(fmus):
+    """No recorder (a script's Execution with no observers): the C loop runs the whole run
+    in one call and meters every step, as the Python stepper does."""
+    from conftest import _missing_native_stepper
+
+    from robocosim.orchestrator.execution import Execution
+
+    if _missing_native_stepper():
+        pytest.skip(_missing_native_stepper())
+    runs = {s: Execution(sim2(0.05, 1e-4), stepper=s).run() for s in ("python", "native")}
+    a, b = (runs[s].algorithm_stats for s in ("python", "native"))
+    assert runs["native"].stepper == "native"
+    assert a == b and a["energy_exchanges"] == 500
