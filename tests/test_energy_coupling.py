@@ -374,7 +374,6 @@ def test_the_compiled_loop_meters_a_run_without_a_recorder(fmus):
     in one call and meters every step, as the Python stepper does."""
     from conftest import _missing_native_stepper
 
-    from robocosim.orchestrator.execution import Execution
 
     if _missing_native_stepper():
         pytest.skip(_missing_native_stepper())
