@@ -8,7 +8,9 @@ traced to the exact files that produced it.
 from __future__ import annotations
 
 import hashlib
-from importlib import metadata
+import os
+import re
+import sys
 from pathlib import Path
 
 #: packages whose versions a result records
@@ -33,13 +35,47 @@ def file_digest(path) -> str | None:
     return None
 
 
+def _normalise(name: str) -> str:
+    return re.sub(r"[-_.]+", "_", name).lower()
+
+
+def _installed_from_folder_names() -> dict[str, str | None]:
+    """{normalised name: version} from the ``NAME-VERSION.dist-info`` folders on sys.path,
+    the first one on the path winning, as for importlib.metadata (None: the first is named
+    otherwise, an .egg-info say; then importlib.metadata reads it). The installers name the
+    folder after the METADATA's Name and Version (the wheel and the packaging specs), so
+    this reads no file: importlib.metadata parses each METADATA with the email package,
+    about 50 ms for these few packages, at every run."""
+    found: dict[str, str | None] = {}
+    for entry in sys.path:
+        try:
+            names = os.listdir(entry or ".")
+        except OSError:
+            continue
+        for folder in names:
+            stem, dot, ext = folder.rpartition(".")
+            if not dot or ext.lower() not in ("dist-info", "egg-info"):
+                continue
+            name, _, version = stem.partition("-")
+            plain = ext.lower() == "dist-info" and version and "-" not in version
+            found.setdefault(_normalise(name), version if plain else None)
+    return found
+
+
 def package_versions() -> dict[str, str | None]:
+    """The versions of PACKAGES installed (None: not installed)."""
+    by_folder = _installed_from_folder_names()
     out = {}
     for name in PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
+        version = by_folder.get(_normalise(name))
+        if version is None:  # an egg, a folder named otherwise: ask importlib.metadata
+            from importlib import metadata  # (its import alone is 15 ms: email, zipfile)
+
+            try:
+                version = metadata.version(name)
+            except metadata.PackageNotFoundError:
+                version = None
+        out[name] = version
     return out
 
 
