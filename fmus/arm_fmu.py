@@ -9,14 +9,14 @@ inputs held over the step.
 """
 
 import math
+from math import cos, sin
 
 from _robocosim_fmu.models.arm import (
     ArmParameters,
     kinetic_energy,
-    make_accel_kernel,
+    make_rk4_step,
     potential_energy,
 )
-from _robocosim_fmu.models.kinematics import fkine_xy, jacobian_entries
 from _robocosim_fmu.slave_support import PhysicalSlave
 from pythonfmu import DefaultExperiment
 
@@ -32,7 +32,6 @@ _LINK_PARAMETERS = (
     ("I2", "kg.m2", "inertia of link 2 about its centre of mass"),
     ("g", "m/s2", "gravity acceleration, acting along -y"),
 )
-_TWO_PI = 2.0 * math.pi
 #: more Runge-Kutta steps per communication step than this is a mistake, not accuracy
 MAX_SUBSTEPS = 100_000
 
@@ -54,7 +53,7 @@ class TwoLinkArm(PhysicalSlave):
         self.disturbance_scale = 1.0
         self.substeps = 1
         self.d12_as_printed = False
-        self._qdd = None
+        self._rk4 = None
 
         for k in (1, 2):
             self.input(f"tau{k}", "N.m", f"applied torque at joint {k}")
@@ -92,7 +91,7 @@ class TwoLinkArm(PhysicalSlave):
         if not math.isfinite(self.disturbance_scale):
             raise ValueError(f"parameter disturbance_scale = {self.disturbance_scale} "
                              "is not finite")
-        self._qdd = make_accel_kernel(p)
+        self._rk4 = make_rk4_step(p)
 
     def apply_start_values(self):
         self.q1, self.q2 = self.q1_start, self.q2_start
@@ -100,9 +99,15 @@ class TwoLinkArm(PhysicalSlave):
         self._update_outputs()
 
     def _update_outputs(self):
+        """x, y of eq. (47) and (vx, vy) = J(q) qd of eqs. (9), (48): kinematics.fkine_xy and
+        jacobian_entries written out, their sines and cosines computed once (the same
+        values, so the same bits; tests/test_fmus.py compares them)."""
         q1, q2, l1, l2 = self.q1, self.q2, self.l1, self.l2
-        self.x, self.y = fkine_xy(q1, q2, l1, l2)  # eq. (47)
-        j11, j12, j21, j22 = jacobian_entries(q1, q2, l1, l2)  # eqs. (9), (48)
+        c1, s1 = cos(q1), sin(q1)
+        q12 = q1 + q2
+        c12, s12 = cos(q12), sin(q12)
+        self.x, self.y = l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
+        j11, j12, j21, j22 = -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12
         self.vx = j11 * self.qd1 + j12 * self.qd2
         self.vy = j21 * self.qd1 + j22 * self.qd2
 
@@ -112,34 +117,16 @@ class TwoLinkArm(PhysicalSlave):
         return kinetic_energy(q, qd, p) + potential_energy(q, p)
 
     def do_step(self, current_time, step_size):
-        f = self._qdd
+        rk4 = self._rk4  # classic RK4 on (q, qd), eq. (2) (models/arm.py make_rk4_step)
         n = int(self.substeps)
         h = step_size / n
         # eq. (49): Td = scale [40 sin(2 pi t), 10]; joint 2's part is constant
         amp = 40.0 * self.disturbance_scale if self.disturbance_enabled else 0.0
         r2 = self.tau2 - (10.0 * self.disturbance_scale if self.disturbance_enabled else 0.0)
         tau1 = self.tau1
-        sin = math.sin
         q1, q2, w1, w2 = self.q1, self.q2, self.qd1, self.qd2
         for k in range(n):
-            t = current_time + k * h
-            r1a = tau1 - amp * sin(_TWO_PI * t)
-            r1b = tau1 - amp * sin(_TWO_PI * (t + 0.5 * h))
-            r1c = tau1 - amp * sin(_TWO_PI * (t + h))
-            # classic RK4 on (q, qd)
-            a1, b1 = f(q1, q2, w1, w2, r1a, r2)
-            hh = 0.5 * h
-            k2q1, k2q2 = w1 + hh * a1, w2 + hh * b1
-            a2, b2 = f(q1 + hh * w1, q2 + hh * w2, k2q1, k2q2, r1b, r2)
-            k3q1, k3q2 = w1 + hh * a2, w2 + hh * b2
-            a3, b3 = f(q1 + hh * k2q1, q2 + hh * k2q2, k3q1, k3q2, r1b, r2)
-            k4q1, k4q2 = w1 + h * a3, w2 + h * b3
-            a4, b4 = f(q1 + h * k3q1, q2 + h * k3q2, k4q1, k4q2, r1c, r2)
-            h6 = h / 6.0
-            q1 += h6 * (w1 + 2.0 * (k2q1 + k3q1) + k4q1)
-            q2 += h6 * (w2 + 2.0 * (k2q2 + k3q2) + k4q2)
-            w1 += h6 * (a1 + 2.0 * (a2 + a3) + a4)
-            w2 += h6 * (b1 + 2.0 * (b2 + b3) + b4)
+            q1, q2, w1, w2 = rk4(q1, q2, w1, w2, tau1, amp, r2, current_time + k * h, h)
         if not all(map(math.isfinite, (q1, q2, w1, w2))):
             self._fail(f"{self.instance_name}: state became non-finite at t={current_time}")
         self.q1, self.q2, self.qd1, self.qd2 = q1, q2, w1, w2

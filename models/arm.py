@@ -169,3 +169,78 @@ def make_accel_kernel(p: ArmParameters):
         return (a3 * b1 - d12 * b2) * inv_det, (d11 * b2 - d12 * b1) * inv_det
 
     return qdd
+
+
+def make_rk4_step(p: ArmParameters):
+    """One classic Runge-Kutta (order 4) step of eq. (2) for the arm FMU, the joint-1
+    torque held but for the disturbance's sine (eq. 49), inlined: the arm FMU's do_step
+    with make_accel_kernel's qdd written out four times, the same operations in the same
+    order (results to the bit; tests/test_arm_model.py checks it), without four calls and
+    their tuples a step.
+
+    Returns step(q1, q2, w1, w2, tau1, amp, r2, t, h) -> (q1, q2, w1, w2) at t + h, where
+    joint 1's net torque is tau1 - amp sin(2 pi t') at t' = t, t + h/2, t + h and joint 2's
+    is r2.
+    """
+    a1, a2, a3, a12, g1, g2 = p.lumped()
+    cos, sin = math.cos, math.sin
+    two_pi = 2.0 * math.pi
+
+    def step(q1, q2, w1, w2, tau1, amp, r2, t, h):
+        r1a = tau1 - amp * sin(two_pi * t)
+        r1b = tau1 - amp * sin(two_pi * (t + 0.5 * h))
+        r1c = tau1 - amp * sin(two_pi * (t + h))
+        # k1: qdd(q, w, r1a)
+        c2 = cos(q2)
+        hs = a2 * sin(q2)
+        c12 = cos(q1 + q2)
+        d11 = a1 + 2.0 * a2 * c2
+        d12 = a12 + a2 * c2
+        b1 = r1a + hs * (2.0 * w1 * w2 + w2 * w2) - g1 * cos(q1) - g2 * c12
+        b2 = r2 - hs * w1 * w1 - g2 * c12
+        inv_det = 1.0 / (d11 * a3 - d12 * d12)
+        ka1, kb1 = (a3 * b1 - d12 * b2) * inv_det, (d11 * b2 - d12 * b1) * inv_det
+        hh = 0.5 * h
+        k2q1, k2q2 = w1 + hh * ka1, w2 + hh * kb1
+        # k2: qdd(q + h/2 w, k2q, r1b)
+        x1, x2 = q1 + hh * w1, q2 + hh * w2
+        c2 = cos(x2)
+        hs = a2 * sin(x2)
+        c12 = cos(x1 + x2)
+        d11 = a1 + 2.0 * a2 * c2
+        d12 = a12 + a2 * c2
+        b1 = r1b + hs * (2.0 * k2q1 * k2q2 + k2q2 * k2q2) - g1 * cos(x1) - g2 * c12
+        b2 = r2 - hs * k2q1 * k2q1 - g2 * c12
+        inv_det = 1.0 / (d11 * a3 - d12 * d12)
+        ka2, kb2 = (a3 * b1 - d12 * b2) * inv_det, (d11 * b2 - d12 * b1) * inv_det
+        k3q1, k3q2 = w1 + hh * ka2, w2 + hh * kb2
+        # k3: qdd(q + h/2 k2q, k3q, r1b)
+        x1, x2 = q1 + hh * k2q1, q2 + hh * k2q2
+        c2 = cos(x2)
+        hs = a2 * sin(x2)
+        c12 = cos(x1 + x2)
+        d11 = a1 + 2.0 * a2 * c2
+        d12 = a12 + a2 * c2
+        b1 = r1b + hs * (2.0 * k3q1 * k3q2 + k3q2 * k3q2) - g1 * cos(x1) - g2 * c12
+        b2 = r2 - hs * k3q1 * k3q1 - g2 * c12
+        inv_det = 1.0 / (d11 * a3 - d12 * d12)
+        ka3, kb3 = (a3 * b1 - d12 * b2) * inv_det, (d11 * b2 - d12 * b1) * inv_det
+        k4q1, k4q2 = w1 + h * ka3, w2 + h * kb3
+        # k4: qdd(q + h k3q, k4q, r1c)
+        x1, x2 = q1 + h * k3q1, q2 + h * k3q2
+        c2 = cos(x2)
+        hs = a2 * sin(x2)
+        c12 = cos(x1 + x2)
+        d11 = a1 + 2.0 * a2 * c2
+        d12 = a12 + a2 * c2
+        b1 = r1c + hs * (2.0 * k4q1 * k4q2 + k4q2 * k4q2) - g1 * cos(x1) - g2 * c12
+        b2 = r2 - hs * k4q1 * k4q1 - g2 * c12
+        inv_det = 1.0 / (d11 * a3 - d12 * d12)
+        ka4, kb4 = (a3 * b1 - d12 * b2) * inv_det, (d11 * b2 - d12 * b1) * inv_det
+        h6 = h / 6.0
+        return (q1 + h6 * (w1 + 2.0 * (k2q1 + k3q1) + k4q1),
+                q2 + h6 * (w2 + 2.0 * (k2q2 + k3q2) + k4q2),
+                w1 + h6 * (ka1 + 2.0 * (ka2 + ka3) + ka4),
+                w2 + h6 * (kb1 + 2.0 * (kb2 + kb3) + kb4))
+
+    return step

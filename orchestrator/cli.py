@@ -590,5 +590,18 @@ def main(argv=None) -> int:
         raise
 
 
+def console_main() -> int:
+    """The ``robocosim`` command: :func:`main`, then the objects it made are frozen out of
+    the collector (gc.freeze), so the interpreter's collections at exit do not walk them
+    again: 30 ms of a 0.5 s run. Exit stays the normal one (atexit hooks, finalisers, the
+    pythonfmu finaliser, files closed). Not in main(), which scripts and tests call in a
+    process that goes on."""
+    import gc
+
+    code = main()
+    gc.freeze()
+    return code
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())

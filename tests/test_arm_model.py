@@ -104,3 +104,40 @@ def test_non_physical_parameters_are_refused_naming_the_parameter():
         ArmParameters(m1=0.0)
     with pytest.raises(ValueError, match="l2"):
         ArmParameters(l2=-1.0)
+
+
+def _rk4_from_kernel(qdd, q1, q2, w1, w2, tau1, amp, r2, t, h):
+    """Classic RK4 written plainly over the qdd kernel (the arm FMU's step before it was
+    written out), eq. (49)'s sine on joint 1."""
+    two_pi = 2.0 * math.pi
+    r1a = tau1 - amp * math.sin(two_pi * t)
+    r1b = tau1 - amp * math.sin(two_pi * (t + 0.5 * h))
+    r1c = tau1 - amp * math.sin(two_pi * (t + h))
+    a1, b1 = qdd(q1, q2, w1, w2, r1a, r2)
+    hh = 0.5 * h
+    k2q1, k2q2 = w1 + hh * a1, w2 + hh * b1
+    a2, b2 = qdd(q1 + hh * w1, q2 + hh * w2, k2q1, k2q2, r1b, r2)
+    k3q1, k3q2 = w1 + hh * a2, w2 + hh * b2
+    a3, b3 = qdd(q1 + hh * k2q1, q2 + hh * k2q2, k3q1, k3q2, r1b, r2)
+    k4q1, k4q2 = w1 + h * a3, w2 + h * b3
+    a4, b4 = qdd(q1 + h * k3q1, q2 + h * k3q2, k4q1, k4q2, r1c, r2)
+    h6 = h / 6.0
+    return (q1 + h6 * (w1 + 2.0 * (k2q1 + k3q1) + k4q1),
+            q2 + h6 * (w2 + 2.0 * (k2q2 + k3q2) + k4q2),
+            w1 + h6 * (a1 + 2.0 * (a2 + a3) + a4),
+            w2 + h6 * (b1 + 2.0 * (b2 + b3) + b4))
+
+
+def test_the_written_out_rk4_step_is_the_kernels_to_the_bit():
+    """make_rk4_step (the arm FMU's step) against RK4 over make_accel_kernel: equal bits
+    along a 2000-step trajectory, with and without the disturbance, printed d12 too."""
+    for p in (P, P.replace(d12_as_printed=True)):
+        fused, qdd = arm.make_rk4_step(p), arm.make_accel_kernel(p)
+        for amp, r2 in ((0.0, 0.3), (40.0, 0.3 - 10.0)):
+            a = b = (0.4, 1.1, 2.0, -1.0)
+            for k in range(2000):
+                t = 0.25 + k * 1e-4
+                a = fused(*a, 1.5, amp, r2, t, 1e-4)
+                b = _rk4_from_kernel(qdd, *b, 1.5, amp, r2, t, 1e-4)
+                assert a == b, (k, a, b)
+            assert a != (0.4, 1.1, 2.0, -1.0)  # it moved

@@ -86,6 +86,30 @@ def test_arm_trajectory_under_given_torques_equals_scipy(arm_fmu, slave_factory)
                                     0.75 * math.sin(got[0]) + 0.75 * math.sin(got[0] + got[1])))
 
 
+def test_arm_outputs_are_the_kinematics_functions_to_the_bit(arm_fmu, slave_factory):
+    """The FMU's x, y (eq. 47) and vx, vy = J(q) qd (eq. 48), written out in the FMU, equal
+    kinematics.fkine_xy and jacobian_entries bit for bit along a motion, and its state the
+    plain RK4 step over the qdd kernel (tests/test_arm_model.py's)."""
+    from robocosim.models.kinematics import fkine_xy, jacobian_entries
+    from test_arm_model import _rk4_from_kernel
+
+    a = slave_factory(arm_fmu, "arm", q1_start=0.3, q2_start=1.2, qd1_start=0.8,
+                      qd2_start=-0.5)
+    a.set_value("tau1", 3.0)
+    a.set_value("tau2", -1.0)
+    qdd, h = arm.make_accel_kernel(ArmParameters()), 1e-4
+    state = (0.3, 1.2, 0.8, -0.5)
+    for k in range(200):
+        assert a.do_step(k * h, h) == 0
+        state = _rk4_from_kernel(qdd, *state, 3.0, 40.0, -1.0 - 10.0, k * h, h)
+        q1, q2, qd1, qd2, x, y, vx, vy = a.get_real(["q1", "q2", "qd1", "qd2", "x", "y",
+                                                     "vx", "vy"])
+        assert (q1, q2, qd1, qd2) == state
+        j11, j12, j21, j22 = jacobian_entries(q1, q2, 0.75, 0.75)
+        assert (x, y) == fkine_xy(q1, q2, 0.75, 0.75)
+        assert (vx, vy) == (j11 * qd1 + j12 * qd2, j21 * qd1 + j22 * qd2)
+
+
 @pytest.mark.parametrize("gravity", [0.0, 9.81])
 def test_unforced_arm_keeps_its_energy(arm_fmu, slave_factory, gravity):
     a = slave_factory(arm_fmu, "arm", q1_start=0.4, q2_start=1.1, qd1_start=2.0,
