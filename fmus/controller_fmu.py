@@ -130,8 +130,10 @@ class Controller(Fmi2Slave):
             self._in_slot[vr] = j
         for j, name in enumerate(COMMANDS + SIGNALS):
             what = "command" if name in COMMANDS else "signal"
+            # discrete: held between samples (a host can tell a sampled component by it)
             vr = self._real(name, Fmi2Causality.output, f"{what} {name}, held between samples",
-                            initial=Fmi2Initial.calculated)
+                            initial=Fmi2Initial.calculated,
+                            variability=Fmi2Variability.discrete)
             self._out_slot[vr] = j
         self._parameter(String, "name", f"control law: one of {', '.join(CONTROLLERS)}")
         self._parameter_real("period", "s", "sample period (a whole number of steps)")
@@ -151,9 +153,10 @@ class Controller(Fmi2Slave):
 
     # -- declarations ------------------------------------------------------------------
     def _real(self, name, causality, description, **kw):
+        kw.setdefault("variability", Fmi2Variability.continuous)
         var = UnitReal(name, unit=UNITS.get(name), description=description,
-                       causality=causality, variability=Fmi2Variability.continuous,
-                       getter=self._reader(name), setter=self._writer(name), **kw)
+                       causality=causality, getter=self._reader(name),
+                       setter=self._writer(name), **kw)
         self.register_variable(var)
         return var.value_reference
 

@@ -96,6 +96,12 @@ def check_options(options: dict, where) -> dict:
     return args
 
 
+def sampled_outputs(md) -> list[str]:
+    """The Real outputs an FMU declares discrete (FMI: they change at sample instants only,
+    held between): the mark of a sampled component, a controller say."""
+    return [v.name for v in md.modelVariables if v.causality == "output"
+            and v.variability == "discrete" and v.type in ("Real", "Float64", "Float32")]
+
 class ImplicitAlgorithm:
     """Fixed-point iteration of each communication step (module docstring)."""
 
@@ -149,15 +155,16 @@ class ImplicitAlgorithm:
     def from_execution(cls, execution):
         """Built by execution.py from the run's bus and its scenario's implicit_* keys."""
         sc = execution.scenario
-        for name, slave in execution.slaves.items():  # a sampled controller is not iterated
-            md = slave.model_description
-            if md.modelName == "Controller" and (md.description or "").startswith(
-                    "The paper's discrete-time control laws"):
+        for name, slave in execution.slaves.items():  # a sampled component is not iterated
+            sampled = sampled_outputs(slave.model_description)
+            if sampled:
                 raise ScenarioError(
-                    f"{sc.path or 'scenario'}: algorithm 'implicit' would iterate the "
-                    f"measurements of the controller FMU '{name}' (a sampled controller must "
-                    "see them at t_k, not an iterate of t_k+1); use gauss-seidel with the "
-                    "controller first, or the Python controller ([controller] replaces)")
+                    f"{sc.path or 'scenario'}: algorithm 'implicit' would iterate the inputs "
+                    f"of '{name}' ({slave.path.name}), a sampled component: its output(s) "
+                    f"{', '.join(sampled[:4])}{' ...' if len(sampled) > 4 else ''} are "
+                    "discrete (it samples its inputs at t_k, not an iterate of t_k+1); use "
+                    "gauss-seidel with it first, or the Python controller "
+                    "([controller] replaces)")
         return cls(execution.bus, sc.order, **check_options(sc.implicit, sc.path or "scenario"))
 
     def options(self) -> dict:

@@ -4,6 +4,7 @@ to with one iteration, and the order of the hold it iterates."""
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -324,4 +325,25 @@ def test_the_controller_fmu_is_not_iterated(fmus, tmp_path, capsys):
                  "--stop-time", "0.01", "--no-plots", "--output-dir", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
-    assert "controller FMU 'controller'" in err and "controller first" in err
+    assert "inputs of 'controller' (Controller.fmu), a sampled component" in err
+    assert "u1" in err and "gauss-seidel with it first" in err
+
+
+def test_a_vendors_sampled_fmu_is_not_iterated_either(fmus, tmp_path, capsys):
+    """Any FMU that declares a discrete Real output (sampled, held between samples) is
+    refused by name, not only robocosim's controller: a zero-order-hold gain built here
+    with pythonfmu, its own names, closing a current loop on the motor. Gauss-Seidel runs
+    the same system."""
+    from conftest import ROOT, write_ssd
+    from pythonfmu.builder import FmuBuilder
+
+    gain = Path(FmuBuilder.build_FMU(ROOT / "tests" / "fmu_sources" / "HeldGain.py",
+                                     dest=tmp_path, canGetAndSetFMUstate=True))
+    ssd = write_ssd(tmp_path / "held.ssd", {"motor": fmus["Motor"], "hold": gain},
+                    [("hold.y", "motor.u1"), ("motor.i1", "hold.x")])
+    args = ["run", str(ssd), "--stop-time", "0.01", "--step-size", "1e-4", "--no-plots"]
+    code = main([*args, "--algorithm", "implicit", "--output-dir", str(tmp_path / "i")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "inputs of 'hold' (HeldGain.fmu), a sampled component: its output(s) y" in err
+    assert main([*args, "--algorithm", "gauss-seidel", "--output-dir", str(tmp_path / "g")]) == 0
