@@ -60,6 +60,9 @@ class Execution:
 
     #: steps the native stepper runs between two calls into Python without a controller
     CHUNK = 250  # about 25 ms of the open-loop motor-arm: a stop request is seen promptly
+    #: steps the compiled controller loop runs at most before coarse observers (a progress
+    #: bar, Observer.every_step False) are called
+    COARSE_EVERY = 1000
 
     def __init__(self, scenario: Scenario, observers=(), logging_on: bool = True,
                  stepper: str = "auto", fit=None):
@@ -337,9 +340,14 @@ class Execution:
             n_u, n_sig = len(controller.outputs), len(controller.signals)
             commands, signals = self._commands_c, self._signals_c
         # the observers to call at every point: a recorder the native stepper fills is
-        # called at the last point only (its step_complete does nothing before)
-        per_step = [o for o in observers if type(o).step_complete is not Observer.step_complete
+        # called at the last point only (its step_complete does nothing before); coarse
+        # ones (every_step False: a progress bar) at the points this loop sees, at least
+        # every COARSE_EVERY steps
+        watchers = [o for o in observers if type(o).step_complete is not Observer.step_complete
                     and o is not native_recorder]
+        per_step = [o for o in watchers if getattr(o, "every_step", True)]
+        seen = per_step + [o for o in watchers if not getattr(o, "every_step", True)]
+        coarse = len(seen) > len(per_step)
         isfinite = math.isfinite
         stop = self.stop_requests
         final = n_steps
@@ -362,6 +370,8 @@ class Execution:
                         next_check = k + 1000
                     k_end = min(final, room_until, next_check) \
                         if native_recorder is not None else final
+                    if coarse:
+                        k_end = min(k_end, k + self.COARSE_EVERY)
                     if k_end > k:
                         for obs in per_step:  # point k, where the C loop takes over (again)
                             obs.step_complete(k, t0 + k * h)
@@ -417,7 +427,7 @@ class Execution:
                             ) from None
                     if k < final:
                         write(u)
-                for obs in per_step:
+                for obs in seen:
                     obs.step_complete(k, t)
                 if k == final:
                     if native_recorder is not None:
@@ -431,6 +441,8 @@ class Execution:
                 # the native stepper runs to the next controller sample (or a chunk), and
                 # returns before the recorder's block is full
                 chunk = decimation - k % decimation if controller is not None else max_chunk
+                if per_step:  # an observer that sees every point: back here after each step
+                    chunk = 1
                 if chunk > n_steps - k:
                     chunk = n_steps - k
                 if native_recorder is not None:

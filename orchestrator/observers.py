@@ -21,6 +21,15 @@ import numpy as np
 
 
 class Observer:
+    """What a run calls: at its start, after every point k (time t), at its end.
+
+    ``every_step = True`` (the default): step_complete sees every point, 0 to n; the native
+    stepper then comes back to Python after every step for it (results unchanged, slower).
+    ``False``: it is called at some points only, about every ``Execution.COARSE_EVERY``
+    steps or closer, and at the last one (a progress display)."""
+
+    every_step = True
+
     def simulation_initialized(self, execution, n_steps: int) -> None:
         pass
 
@@ -294,17 +303,20 @@ def format_rows(table) -> bytes:
 class ProgressBar(Observer):
     """A one-line progress bar on stderr, redrawn at most every 0.2 s."""
 
+    every_step = False  # it redraws now and then: the compiled loops keep running
+
     def __init__(self, stream=None, width: int = 30):
         self.stream = stream or sys.stderr
         self.width = width
 
     def simulation_initialized(self, execution, n_steps):
         self.n, self.t_last, self.start = max(n_steps, 1), 0.0, time.perf_counter()
-        self.every = max(1, n_steps // 200)
+        self.every, self.k_last = max(1, n_steps // 200), -n_steps  # the clock every n/200
 
     def step_complete(self, k, t):
-        if k % self.every:
+        if k - self.k_last < self.every and k < self.n:
             return
+        self.k_last = k
         now = time.perf_counter()
         if now - self.t_last < 0.2 and k < self.n:
             return

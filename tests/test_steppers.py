@@ -1,5 +1,7 @@
 """The native stepper is the Python stepper, faster: identical results, failures included."""
 
+import io
+
 import numpy as np
 import pytest
 from conftest import SCENARIOS, requires_native_stepper
@@ -39,3 +41,58 @@ def test_recording_decimation_is_the_same_in_both(fmus, record_every):
     b = run_scenario(sc, stepper="native").results
     assert len(a) == len(b) and np.array_equal(a["time"], b["time"])
     assert np.array_equal(a["x"], b["x"])
+
+
+class _Points:
+    """An observer of a script's own: the points it is shown."""
+
+    def __init__(self, every_step=True):
+        self.every_step = every_step
+        self.ks = []
+
+    def simulation_initialized(self, execution, n_steps):
+        pass
+
+    def step_complete(self, k, t):
+        self.ks.append(k)
+
+    def simulation_ended(self, result):
+        pass
+
+
+def test_an_observer_of_every_step_sees_every_point_with_the_native_stepper(fmus):
+    """Open loop, the native stepper runs stretches of CHUNK steps in C: an observer that
+    must see every point (Observer.every_step, the default) is shown each one (before,
+    only every 250th, silently), with the Python stepper's results."""
+    from robocosim.orchestrator.scenario import scenario_from_system
+
+    sc = scenario_from_system(SCENARIOS / "systems" / "motor_arm")
+    sc.stop_time, sc.step_size = 0.1, 1e-4
+    seen = {s: _Points() for s in ("python", "native")}
+    runs = {s: run_scenario(sc, [seen[s]], stepper=s) for s in seen}
+    assert runs["native"].stepper == "native"
+    assert seen["native"].ks == seen["python"].ks == list(range(1001))
+    for name in runs["python"].results.dtype.names:
+        assert np.array_equal(runs["python"].results[name], runs["native"].results[name])
+
+
+def test_a_progress_bar_keeps_the_compiled_loop(fmus):
+    """A coarse observer (every_step False: the progress bar a terminal gets by default) is
+    shown a point every COARSE_EVERY steps or so, the compiled controller loop running in
+    between; the results are those of a run without it, bit for bit."""
+    from robocosim.orchestrator.execution import Execution
+    from robocosim.orchestrator.observers import ProgressBar, TimeSeriesRecorder
+
+    sc = load_scenario(SCENARIOS / "sim2_task_space.toml").copy(stop_time=0.5)
+    coarse = _Points(every_step=False)
+    bar = ProgressBar(stream=io.StringIO())
+    plain, shown = TimeSeriesRecorder(), TimeSeriesRecorder()
+    Execution(sc, [plain]).run()
+    Execution(sc, [shown, coarse, bar]).run()
+    n = 5000
+    assert coarse.ks[-1] == n and len(coarse.ks) <= n // Execution.COARSE_EVERY + 2
+    assert max(b - a for a, b in zip(coarse.ks, coarse.ks[1:])) <= Execution.COARSE_EVERY + 1
+    assert "100.0%" in bar.stream.getvalue()
+    a, b = plain.results(), shown.results()
+    for name in a.dtype.names:
+        assert np.array_equal(a[name], b[name]), name
