@@ -413,13 +413,8 @@ def attach_meter(execution):
     if sc.step_rejection or sc.coupling == "input-derivatives":
         meter.unmetered = ("not metered: step_rejection splits steps, input derivatives ramp "
                            "the inputs; the held-input residual does not apply")
-    decimation = sc.controller_decimation() if sc.controller else 0
-    if execution.native is not None and decimation != 1:  # it would step between samples in C
-        if execution.stepper_choice == "native":  # asked for: kept, and the metrics say so
-            meter.unmetered = ("not metered: the native stepper runs the steps between "
-                               "controller samples in C (--stepper python meters them)")
-        else:  # auto: the Python stepper, results identical to the last bit (test_steppers)
-            execution.native = None
+    # an observer of every step (Observer.every_step): where the native stepper would run
+    # stretches between controller samples in C, it comes back after each step for it
     execution.observers.append(EnergyObserver(meter))
     return meter
 

@@ -93,18 +93,18 @@ def test_native_and_python_steppers_meter_the_same_residual(fmus):
     assert a == b and a["energy_residual_J"] > 0 and a["energy_exchanges"] == 2500
 
 
-def test_a_native_stepper_asked_for_between_samples_says_it_did_not_meter(fmus):
-    """Open loop, the native stepper runs stretches in C that no meter sees: asked for, it
-    runs and the residual is null with the reason; by default the Python stepper meters."""
+def test_the_native_stepper_meters_every_step_between_samples(fmus):
+    """Open loop, where the native stepper would run stretches in C: the meter sees every
+    step (it comes back after each one), the same residual as the Python stepper's."""
     from conftest import _missing_native_stepper
 
     if _missing_native_stepper():
         pytest.skip(_missing_native_stepper())
     native = run_scenario(open_loop(stop=0.01), stepper="native")
-    assert native.stepper == "native" and native.algorithm_stats["energy_residual_J"] is None
-    assert "native stepper" in native.algorithm_stats["energy_residual_note"]
-    auto = run_scenario(open_loop(stop=0.01))
-    assert auto.stepper == "python" and auto.algorithm_stats["energy_exchanges"] == 100
+    python = run_scenario(open_loop(stop=0.01), stepper="python")
+    assert native.stepper == "native" and run_scenario(open_loop(stop=0.01)).stepper == "native"
+    assert native.algorithm_stats == python.algorithm_stats
+    assert native.algorithm_stats["energy_exchanges"] == 100
 
 
 def test_without_power_bonds_no_residual_is_claimed(fmus):
