@@ -102,6 +102,7 @@ def sampled_outputs(md) -> list[str]:
     return [v.name for v in md.modelVariables if v.causality == "output"
             and v.variability == "discrete" and v.type in ("Real", "Float64", "Float32")]
 
+
 class ImplicitAlgorithm:
     """Fixed-point iteration of each communication step (module docstring)."""
 
