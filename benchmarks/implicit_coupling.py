@@ -39,6 +39,12 @@ CONFIGURATIONS = {
 #: a bracket (stable, unstable) of each configuration's stable step, checked before use
 BRACKETS = {"jacobi": (1e-4, 2e-4), "monolithic": (2e-4, 3e-4)}
 DEFAULT_BRACKET = (2e-4, 3e-4)
+#: shorter runs cannot judge the brackets: above the limit, the burst that breaks the
+#: criterion grows near t = 0.46 s (README, the margin); the criterion reads the current
+#: error after 50 ms
+MIN_STOP_TIME = 0.6
+#: the cost is a run of --cost-time less one of 10 ms: shorter, the difference is noise
+MIN_COST_TIME = 0.1
 
 
 def scenario(h, stop, algorithm="jacobi", implicit=None):
@@ -78,7 +84,11 @@ def bisect(judge, bracket, rel_tol):
     ok_lo, _ = judge(lo)
     ok_hi, _ = judge(hi)
     if not ok_lo or ok_hi:
-        raise SystemExit(f"bracket {bracket} is not (stable, unstable): {ok_lo}, {ok_hi}")
+        raise SystemExit(f"implicit_coupling: the bracket ({lo:g} s, {hi:g} s) is not (stable, "
+                         f"unstable) over this --stop-time: "
+                         f"{'stable' if ok_lo else 'unstable'}, "
+                         f"{'stable' if ok_hi else 'unstable'}; a longer --stop-time "
+                         f"(>= {MIN_STOP_TIME} s) lets the unstable step show")
     while hi / lo > 1 + rel_tol:
         mid = round(math.sqrt(lo * hi), 9)
         if judge(mid)[0]:
@@ -149,6 +159,14 @@ def main(argv=None) -> int:
     p.add_argument("--output", type=Path, default=Path("out/implicit_coupling.json"))
     p.add_argument("--skip-stability", action="store_true")
     args = p.parse_args(argv)
+    if args.cost_time < MIN_COST_TIME:
+        p.error(f"--cost-time {args.cost_time:g}: at least {MIN_COST_TIME} s (a run of it "
+                "less one of 10 ms is the cost; shorter, that difference is noise)")
+    if not args.skip_stability and args.stop_time < MIN_STOP_TIME:
+        p.error(f"--stop-time {args.stop_time:g}: at least {MIN_STOP_TIME} s (an unstable "
+                "step's burst grows near t = 0.46 s), or --skip-stability")
+    if args.repeat < 1 or not 0 < args.rel_tol < 1:
+        p.error("--repeat is at least 1 and --rel-tol between 0 and 1")
     logging.getLogger("robocosim").setLevel(logging.ERROR)  # "not a whole number of steps"
     from robocosim.orchestrator.jsonio import write_json
 
