@@ -159,13 +159,20 @@ def _run_in(args, scenario, out: Path) -> int:
         observers.append(ProgressBar())
     result = run_scenario(scenario, observers, logging_on=not args.no_fmu_logging,
                           stepper=args.stepper)
+    if writer.failure is not None:  # a full disk: the run's files could not be written
+        print(f"robocosim: run stopped: {result.stop_reason if not result.completed else ''}"
+              f"{'; ' if not result.completed else ''}{writer.failure}; the rows written so "
+              f"far are in {out}", file=sys.stderr)
+        return EXIT_STOPPED
     metrics = dict(writer.metrics)  # as written to metrics.json
     if args.reference:
         metrics = _add_reference(scenario, result, out, metrics, writer)
     print_summary(result, metrics, writer.files)
     if not result.completed:
-        print(f"robocosim: run stopped: {result.stop_reason}; results up to "
-              f"t = {result.stop_time_reached:.6g} s kept in {out}", file=sys.stderr)
+        kept = (f"metrics.json covers the run up to t = {result.stop_time_reached:.6g} s"
+                if recorder.write_failure else  # results.csv ends where the file failed
+                f"results up to t = {result.stop_time_reached:.6g} s kept in {out}")
+        print(f"robocosim: run stopped: {result.stop_reason}; {kept}", file=sys.stderr)
         return 128 + result.interrupted if result.interrupted else EXIT_STOPPED
     return 0
 

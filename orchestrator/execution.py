@@ -471,6 +471,10 @@ class Execution:
         if not completed and stop.signum is not None and k == final:
             reason = f"interrupted ({stop.describe()}) at t = {t:.10g} s"
         results, results_file = self._collect()
+        failure = next((o.write_failure for o in observers
+                        if getattr(o, "write_failure", None)), None)
+        if failure is not None and completed:  # the last block did not go into the file
+            completed, reason = False, failure
         self._free()
         wall = time.perf_counter() - wall0  # the run from loading its FMUs to freeing them
         result = RunResult(

@@ -33,7 +33,27 @@ def dumps_strict(obj, indent: int | None = 2, **kwargs) -> str:
 
 
 def write_json(path, obj, indent: int | None = 2) -> Path:
-    """Write `obj` as strict JSON (with a final newline) to `path`."""
+    """Write `obj` as strict JSON (with a final newline) to `path`, whole or not at all: the
+    text goes to a file beside it that then takes its name, so a full disk or a kill leaves
+    the earlier file (or none), never a truncated one."""
     path = Path(path)
-    path.write_text(dumps_strict(obj, indent=indent) + "\n")
+    text = dumps_strict(obj, indent=indent) + "\n"
+    write_atomically(path, text.encode())
     return path
+
+
+def write_atomically(path: Path, data: bytes) -> None:
+    """`data` into `path` by a temporary file beside it and a rename (os.replace)."""
+    import os
+
+    tmp = path.with_name(f".{path.name}.part")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except OSError as err:  # named by the file meant, not the temporary one
+        tmp.unlink(missing_ok=True)
+        raise OSError(err.errno, err.strerror, str(path)) from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise

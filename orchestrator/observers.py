@@ -70,6 +70,7 @@ class TimeSeriesRecorder(Observer):
         self.native_records = False  # True: the native stepper writes every point but the last
         self.plan = None
         self._writer = None
+        self._write_failure = None
         self._out = None
         self._results = None
 
@@ -200,8 +201,21 @@ class TimeSeriesRecorder(Observer):
             else:
                 out[name] = data[:, col]
 
+    @property
+    def write_failure(self) -> str | None:
+        """Why results.csv does not hold every row (a full disk), or None."""
+        return self._write_failure or (self._writer.failure if self._writer else None)
+
     def flush(self) -> None:
-        """Move the block's rows out: into the results (when kept) and to the file."""
+        """Move the block's rows out: into the results (when kept) and to the file; a file
+        that failed stops the run (SimulationError), the rows so far kept."""
+        if self._writer is not None and self._writer.failure is not None:
+            from .errors import SimulationError
+
+            raise SimulationError(self._writer.failure)
+        self._move_rows()
+
+    def _move_rows(self) -> None:
         spec = self.native_spec
         n = spec.row
         self._last_flush = time.monotonic()
@@ -222,11 +236,16 @@ class TimeSeriesRecorder(Observer):
         """Write what is left and close the file (the run has ended)."""
         if self.native_spec is None:
             return
-        if self._writer is not None or self._out is not None:
-            self.flush()
+        if self._writer is None and self._out is not None:
+            self._move_rows()
         if self._writer is not None:
-            writer, self._writer = self._writer, None
-            writer.close()  # waits for the rows queued; raises the writer's OSError
+            writer = self._writer
+            try:
+                self._move_rows()
+            finally:
+                self._writer = None
+                writer.close()  # waits for the rows queued
+                self._write_failure = writer.failure
 
     def simulation_ended(self, result):
         self.finish()
@@ -249,42 +268,55 @@ class CsvStreamWriter:
     the GIL released -- on the other core while the run steps -- or by Python's % where
     there is no compiler, and written with one write() (a killed run leaves whole rows).
     The queue holds at most two blocks: a slow disk slows the run instead of filling
-    memory. An error of the file (disk full) is raised by close()."""
+    memory. A block the file cannot take (disk full) is cut back to the rows before it,
+    so the file holds whole rows; :attr:`failure` then says which file, why, and from
+    which time on the rows are missing, and later blocks are dropped."""
 
     def __init__(self, path: Path, header: str):
         import queue
         import threading
 
+        self.path = Path(path)
         self.file = open(path, "wb", buffering=0)
         self.file.write(header.encode())
+        self.written = self.file.tell()  # bytes of whole rows in the file
         self.queue = queue.Queue(maxsize=2)
-        self.error = None
+        self.failure = None  # "results.csv: No space left on device ..." once it failed
         self.thread = threading.Thread(target=self._work, name="robocosim-csv", daemon=True)
         self.thread.start()
 
     def put(self, table) -> None:
-        if self.error is not None:
-            raise self.error
-        self.queue.put(table)
+        if self.failure is None:
+            self.queue.put(table)
 
     def _work(self):
         while True:
             table = self.queue.get()
             if table is None:
                 return
-            if self.error is not None:
+            if self.failure is not None:
                 continue
+            data = memoryview(format_rows(table))
             try:
-                self.file.write(format_rows(table))
+                done = 0
+                while done < len(data):  # an unbuffered write may take part of the block
+                    n = self.file.write(data[done:])
+                    if not n:
+                        raise OSError(28, "No space left on device")
+                    done += n
+                self.written += len(data)
             except OSError as err:
-                self.error = err
+                try:  # whole rows only: the part of the block that went in is cut off
+                    self.file.truncate(self.written)
+                except OSError:
+                    pass
+                self.failure = (f"{self.path}: {err.strerror or err}: the rows from "
+                                f"t = {table[0, 0]:.10g} s on are not in it")
 
     def close(self):
         self.queue.put(None)
         self.thread.join()
         self.file.close()
-        if self.error is not None:
-            raise self.error
 
 
 def format_rows(table) -> bytes:
@@ -341,6 +373,7 @@ class RunFilesWriter(Observer):
         self.result_format = result_format
         self.files, self.metrics, self.metadata = [], None, None
         self.packages = None
+        self.failure = None  # "DIR/metrics.json: No space left on device": not written
 
     def precheck(self, execution, n_steps):
         from .provenance import package_versions
@@ -358,6 +391,10 @@ class RunFilesWriter(Observer):
     def simulation_ended(self, result):
         from .outputs import write_run_files
 
-        self.files, self.metrics = write_run_files(result, self.output_dir, plots=self.plots,
-                                                   metadata=self.metadata,
-                                                   result_format=self.result_format)
+        try:
+            self.files, self.metrics = write_run_files(
+                result, self.output_dir, plots=self.plots, metadata=self.metadata,
+                result_format=self.result_format)
+        except OSError as err:  # a full disk: said by the caller, the results so far kept
+            where = err.filename or self.output_dir
+            self.failure = f"{where}: not written: {err.strerror or err}"

@@ -7,7 +7,9 @@ from the results in memory; every JSON file is strict (non-finite -> null).
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +33,7 @@ def write_csv(path: Path, results: np.ndarray) -> None:
     from .observers import format_rows
 
     names = results.dtype.names
-    with open(path, "wb") as f:
+    with _whole(path) as f:
         f.write((",".join(f'"{n}"' for n in names) + "\n").encode())
         for start in range(0, len(results), CSV_WRITE_ROWS):
             block = results[start:start + CSV_WRITE_ROWS]
@@ -41,7 +43,26 @@ def write_csv(path: Path, results: np.ndarray) -> None:
 def write_npz(path: Path, results: np.ndarray) -> None:
     """results.npz: one float64 array per column, named as results.csv's header
     (``np.load(path)["x"]``), uncompressed."""
-    np.savez(path, **{n: np.ascontiguousarray(results[n]) for n in results.dtype.names})
+    with _whole(path) as f:
+        np.savez(f, **{n: np.ascontiguousarray(results[n]) for n in results.dtype.names})
+
+
+@contextlib.contextmanager
+def _whole(path: Path):
+    """A file written whole or not at all: into a temporary one beside it, renamed when
+    done (a full disk leaves no truncated results file); an OSError names `path`."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.part")
+    try:
+        with open(tmp, "wb") as f:
+            yield f
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise OSError(err.errno, err.strerror, str(path)) from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def run_metadata(scenario, execution=None, result=None, packages=None) -> dict:
@@ -101,14 +122,26 @@ def write_run_files(result, output_dir, plots: bool = True, metadata: dict | Non
                          f"{', '.join(RESULT_FORMATS)}")
     files = [out / f"results.{result_format}", out / "metrics.json", out / "run.json"]
     streamed = getattr(result, "results_file", None)
+    failed = []  # each file tried (a full disk may still take the small ones), then said
+
+    def attempt(write, *args):
+        try:
+            write(*args)
+        except OSError as err:
+            failed.append(err)
+
     if result_format == "npz":
-        write_npz(files[0], result.results)
+        attempt(write_npz, files[0], result.results)
     elif streamed is None or Path(streamed).resolve() != files[0].resolve():
-        write_csv(files[0], result.results)
+        attempt(write_csv, files[0], result.results)
     metrics = compute_metrics(result)
-    write_json(files[1], metrics)
+    attempt(write_json, files[1], metrics)
     meta = {**(metadata or {}), **run_metadata(result.scenario, result=result)}
-    write_json(files[2], meta)
+    attempt(write_json, files[2], meta)
+    if failed:
+        names = ", ".join(Path(e.filename).name if e.filename else "?" for e in failed)
+        raise OSError(failed[0].errno, failed[0].strerror, f"{out}/{{{names}}}"
+                      if len(failed) > 1 else failed[0].filename)
     if plots and result.results is None:
         log.warning("plots not written: the recording was too big to keep in memory "
                     "(results.csv has it all)")

@@ -28,8 +28,16 @@ def _save(fig, path: Path, title: str) -> Path:
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    _plt().close(fig)
+    try:  # whole or not at all (a full disk leaves no empty .png)
+        import io
+
+        from .jsonio import write_atomically
+
+        png = io.BytesIO()
+        fig.savefig(png, dpi=110, format="png")
+        write_atomically(path, png.getvalue())
+    finally:
+        _plt().close(fig)
     return path
 
 

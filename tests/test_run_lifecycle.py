@@ -423,3 +423,38 @@ def test_stop_handlers_are_restored_after_a_run_and_left_alone_in_a_thread(fmus)
     worker.start()  # signal.signal would raise ValueError outside the main thread
     worker.join(60)
     assert done == [True]
+
+
+@pytest.mark.skipif(not hasattr(__import__("resource"), "RLIMIT_FSIZE"),
+                    reason="needs RLIMIT_FSIZE (a POSIX system) to make a file fill up")
+@pytest.mark.parametrize("limit, stop", [(3_000_000, 1.3), (300_000, 0.3)])
+def test_a_results_file_that_fills_up_stops_the_run_with_whole_rows(fmus, tmp_path, limit,
+                                                                    stop):
+    """A disk that fills up (here: a file-size limit, EFBIG, the same path as ENOSPC),
+    mid-run (the second block of rows) or in the last block: the run stops, exit 1, one
+    line naming results.csv and from which time on rows are missing; results.csv holds
+    whole rows only, up to that time; metrics.json and run.json are whole and say why."""
+    import csv
+
+    out = tmp_path / "run"
+    code = (
+        "import resource, signal, sys\n"
+        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        f"resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))\n"
+        "from robocosim.orchestrator.cli import main\n"
+        f"sys.exit(main(['run', {str(SCENARIOS / 'sim2_task_space.toml')!r}, '--no-plots',"
+        f" '--stop-time', '{stop}', '--output-dir', {str(out)!r}]))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 1, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith("robocosim: run stopped: ") and "results.csv: File too large" in line
+    missing_from = float(line.split("the rows from t = ")[1].split(" s on")[0])
+    rows = list(csv.reader(open(out / "results.csv")))
+    assert {len(r) for r in rows} == {len(rows[0])}  # the header's width, every row
+    times = [float(r[0]) for r in rows[1:]]
+    assert (times[-1] < missing_from) if times else missing_from == 0.0
+    metrics = json.loads((out / "metrics.json").read_text())
+    run = json.loads((out / "run.json").read_text())
+    assert metrics["completed"] is False and run["completed"] is False
+    assert "results.csv: File too large" in metrics["stop_reason"] == run["stop_reason"]
