@@ -77,6 +77,7 @@ class Execution:
         self.slaves: dict[str, Fmi2Slave] = {}
         self.controller = None
         self.initial_state = {}
+        self.link_lengths = tuple(scenario.link_lengths)  # the arm's, once it is loaded
 
     # -- set-up ------------------------------------------------------------------
     def _instantiate(self):
@@ -142,7 +143,7 @@ class Execution:
         sc = self.scenario
         values = dict(self.fit.binding_values)
         if self.controller is not None and sc.initial_from_controller:
-            q, qd = self.controller.initial_state(sc.link_lengths)
+            q, qd = self.controller.initial_state(self.link_lengths)
             self.initial_state = {"q1_start": q[0], "q2_start": q[1],
                                   "qd1_start": qd[0], "qd2_start": qd[1]}
             missing = [k for k in self.initial_state if k not in self.bus.parameter_targets]
@@ -236,15 +237,87 @@ class Execution:
                 return recorders[0]
         return None
 
+    def _arm_link_lengths(self):
+        """(instance, (l1, l2), how known) of the arm the run steps: the component with
+        Real parameters l1 and l2, at the values this run sets (start values, SSD
+        bindings) or else its model description's start; None if no component has both."""
+        fit = self.fit
+        values = {**fit.binding_values, **fit.start_values}
+        for inst, slave in self.slaves.items():
+            declared = {v.name: v for v in slave.model_description.modelVariables
+                        if v.name in ("l1", "l2") and v.causality == "parameter"
+                        and v.type in ("Real", "Float64")}
+            if len(declared) < 2:
+                continue
+            lengths, how = [], []
+            for name in ("l1", "l2"):
+                key = f"{inst}.{name}"
+                via = [c for c, targets in self.bus.parameter_targets.items()
+                       if any(i == inst and v == name for i, v, _, _ in targets)]
+                if key in values:
+                    lengths.append(float(values[key]))
+                    how.append(f"{key} = {values[key]:g} as set")
+                elif via and via[0] in values:
+                    f, o = next((f, o) for i, v, f, o in self.bus.parameter_targets[via[0]]
+                                if i == inst and v == name)
+                    lengths.append(values[via[0]] * f + o)
+                    how.append(f"{key} = {lengths[-1]:g} from {via[0]}")
+                else:
+                    lengths.append(float(declared[name].start))
+                    how.append(f"{key} = {lengths[-1]:g} ({slave.path.name}'s default)")
+            return inst, (lengths[0], lengths[1]), ", ".join(how)
+        return None
+
+    def _resolve_link_lengths(self):
+        """The true link lengths the controller's initial state is computed for: the arm's
+        own (an `arm.l1` set in the scenario or on the command line is honoured); a
+        [initial_state] link_lengths that contradicts them is refused by name."""
+        sc = self.scenario
+        self.link_lengths = tuple(sc.link_lengths)
+        arm = self._arm_link_lengths()
+        if arm is None:
+            return
+        inst, lengths, how = arm
+        if sc.link_lengths_given and tuple(sc.link_lengths) != lengths:
+            raise ScenarioError(
+                f"{sc.path or 'scenario'}: [initial_state] link_lengths = "
+                f"{list(sc.link_lengths)} but the arm runs with {how}: the initial state "
+                "would be put on the path for another arm; make them agree (or leave "
+                "link_lengths out: the arm's are used)")
+        self.link_lengths = lengths
+
+    def _check_path_in_reach(self, where):
+        """A task-space path the true arm cannot reach everywhere is refused: its circle
+        must lie in the annulus |l1 - l2| <= |X| <= l1 + l2 (eq. 47)."""
+        path = getattr(getattr(self.controller, "nominal", None), "path", None)
+        if not all(hasattr(path, a) for a in ("cx", "cy", "radius")):
+            return
+        l1, l2 = self.link_lengths
+        d = math.hypot(path.cx, path.cy)
+        far, near = d + path.radius, abs(d - path.radius)
+        if far > l1 + l2 or near < abs(l1 - l2):
+            bound = (f"reaches {far:.6g} m from the base, beyond l1 + l2 = {l1 + l2:.6g} m"
+                     if far > l1 + l2 else
+                     f"comes within {near:.6g} m of the base, inside |l1 - l2| = "
+                     f"{abs(l1 - l2):.6g} m")
+            raise ScenarioError(
+                f"{where}: its path (centre ({path.cx:g}, {path.cy:g}) m, radius "
+                f"{path.radius:g} m) {bound}: the arm (l1 = {l1:g} m, l2 = {l2:g} m) cannot "
+                "follow it (see controller.path_centre, path_radius and the arm's l1, l2)")
+
     def _check_initial_state(self):
         """The controller's initial state (and its reference at t0), or one line saying why
         there is none: a path out of the arm's reach, a setting the controller refuses."""
         sc, c = self.scenario, self.controller
-        if c is None or not sc.initial_from_controller:
+        self._resolve_link_lengths()
+        if c is None:
             return
         where = f"{sc.path or 'scenario'}: controller '{c.name}'"
+        self._check_path_in_reach(where)
+        if not sc.initial_from_controller:
+            return
         try:
-            c.initial_state(sc.link_lengths)
+            c.initial_state(self.link_lengths)
         except WorkspaceError as err:
             raise ScenarioError(
                 f"{where}: its initial state is out of the arm's reach: {err} (see "

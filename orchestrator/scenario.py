@@ -112,6 +112,8 @@ class Scenario:
     controller_replaces: str | None = None
     initial_from_controller: bool = True
     link_lengths: tuple[float, float] = (0.75, 0.75)
+    #: link_lengths given in the scenario ([initial_state]); else the arm's own are used
+    link_lengths_given: bool = False
     start_values: dict = field(default_factory=dict)
     output_variables: list[str] = field(default_factory=list)
     record_every: int = 1
@@ -429,6 +431,7 @@ def load_scenario(path) -> Scenario:
         controller_replaces=ctl.get("replaces"),
         initial_from_controller=init.get("from_controller", True),
         link_lengths=(float(lengths[0]), float(lengths[1])),
+        link_lengths_given="link_lengths" in init,
         start_values=dict(data.get("start_values", {})),
         output_variables=list(out.get("variables", [])),
         record_every=int(out.get("record_every", 1)),

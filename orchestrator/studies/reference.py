@@ -92,8 +92,13 @@ class ReferenceLoop:
         if sc.controller:
             self.h = sc.step_size * sc.controller_decimation()
             self.controller = make_controller(sc.controller, self.h, sc.controller_parameters)
-            if sc.initial_from_controller:
-                q0, qd0 = self.controller.initial_state(sc.link_lengths)
+            if sc.initial_from_controller:  # for the arm this model runs (as execution.py)
+                lengths = (arm_p.l1, arm_p.l2)
+                if sc.link_lengths_given and tuple(sc.link_lengths) != lengths:
+                    raise ScenarioError(
+                        f"reference: [initial_state] link_lengths = {list(sc.link_lengths)} "
+                        f"but the arm runs with l1 = {arm_p.l1:g}, l2 = {arm_p.l2:g}")
+                q0, qd0 = self.controller.initial_state(lengths)
                 start.update(q1_start=q0[0], q2_start=q0[1], qd1_start=qd0[0],
                              qd2_start=qd0[1])
         else:
