@@ -105,6 +105,7 @@ def _run(args) -> int:
     import threading
 
     scenario = _load(args.scenario)
+    original_step = scenario.step_size
     changes = {"stop_time": args.stop_time, "step_size": args.step_size,
                "algorithm": args.algorithm}
     for key, value in changes.items():
@@ -112,7 +113,12 @@ def _run(args) -> int:
             setattr(scenario, key, value)
     if args.step_size is not None and scenario.controller_period is not None \
             and args.controller_period is None:
-        scenario.controller_period = args.step_size  # the controller follows the new step
+        if scenario.controller_period != original_step:  # it samples every n-th step
+            raise ScenarioError(
+                f"--step-size {args.step_size:g}: {scenario.path or 'the scenario'}'s "
+                f"controller samples every {scenario.controller_period:g} s, not at its step "
+                f"({original_step:g} s); give --controller-period too")
+        scenario.controller_period = args.step_size  # at the step: it follows the new step
     if args.controller_period is not None:
         if not scenario.controller:
             raise ScenarioError(f"--controller-period: {scenario.path or 'the scenario'} has "

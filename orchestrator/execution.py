@@ -278,6 +278,8 @@ class Execution:
         if arm is None:
             return
         inst, lengths, how = arm
+        if not all(math.isfinite(v) and v > 0 for v in lengths):
+            return  # the FMU refuses that value itself, in its own words, when initialised
         if sc.link_lengths_given and tuple(sc.link_lengths) != lengths:
             raise ScenarioError(
                 f"{sc.path or 'scenario'}: [initial_state] link_lengths = "

@@ -78,7 +78,9 @@ def run_metadata(scenario, execution=None, result=None, packages=None) -> dict:
         "step_size_s": sc.step_size, "algorithm": sc.algorithm, "order": sc.order,
         "coupling": sc.coupling, "step_rejection": sc.step_rejection,
         "rejection_max_change": sc.rejection_max_change,
-        "controller_period_s": sc.step_size * decimation if decimation else None,
+        # as given (the scenario, --controller-period), else the step: not step x decimation,
+        # which prints 3e-4 as 0.00030000000000000003
+        "controller_period_s": (sc.controller_period or sc.step_size) if decimation else None,
         "record_every": sc.record_every,
         "power_bonds": getattr(sc, "power_bonds", []),  # energy.py; ecco's parameters:
         "ecco": ecco_parameters(sc),

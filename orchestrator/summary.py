@@ -18,7 +18,12 @@ def print_summary(result, metrics: dict, files=(), stream=None) -> None:
 
     out = stream or sys.stdout
     sc = result.scenario
-    ctl = result.controller["name"] if result.controller else "none"
+    if result.controller:  # its sample period as the scenario (or command line) gave it
+        period = sc.controller_period or sc.step_size
+        ctl = f"{result.controller['name']} every {period:g} s"
+    else:  # a controller FMU, if any, is one of the system's components
+        ctl = ("none in the master (components: "
+               f"{', '.join(getattr(result, 'components', None) or {}) or '-'})")
     print(f"scenario   {sc.name}  ({sc.path or 'the system alone, open loop'})", file=out)
     print(f"system     {sc.system}", file=out)
     print(f"controller {ctl}, step {sc.step_size:g} s, {sc.algorithm}", file=out)

@@ -321,8 +321,9 @@ def test_dumps_strict_writes_null_for_non_finite_numbers():
     (["--stop-time", "0.01", "--step-size", "0.5"],
      r"step_size = 0.5 s is longer than the run \(0 s to 0.01 s\): no step would be taken"),
     (["--stop-time", "0.01", "--set", "controller.path_radius=2"],
-     r"controller 'task_space': its initial state is out of the arm's reach: point \(2.8, 1\) "
-     r"m .* outside the workspace .*see controller.path_centre, path_radius"),
+     r"controller 'task_space': its path \(centre \(0.8, 1\) m, radius 2 m\) reaches "
+     r"3.28062 m from the base, beyond l1 \+ l2 = 1.5 m: .*see controller.path_centre, "
+     r"path_radius"),
 ])
 def test_impossible_runs_are_refused_in_one_line(fmus, tmp_path, capsys, extra, message):
     start = time.perf_counter()
@@ -349,15 +350,17 @@ def test_a_scenario_that_is_not_utf8_is_named(tmp_path, capsys):
 
 
 def test_a_path_leaving_the_workspace_stops_the_run_with_the_reason(fmus, tmp_path, capsys):
+    """A path the arm reaches (1.45 m of its 1.5 m) but the controller's own model, 10 %
+    short (length_factor 0.9: 1.35 m), does not: the run stops when the path leaves it."""
     out = tmp_path / "o"
     code = main(["run", str(SIM2), "--stop-time", "0.2", "--output-dir", str(out), "--no-plots",
-                 "--set", "controller.path_radius=0.35", "--set", "controller.path_centre=[0,1.35]",
-                 "--set", "controller.path_period=0.4"])
+                 "--set", "controller.path_radius=0.25", "--set", "controller.path_centre=[0,1.2]",
+                 "--set", "controller.path_period=0.4", "--set", "controller.length_factor=0.9"])
     assert code == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and re.search(
         r"run stopped: controller 'task_space' raised WorkspaceError: point .* outside the "
-        r"workspace \[0, 1.65\] m .* at t = 0.06\d* s; results up to", err[0]), err
+        r"workspace \[0, 1.35\] m .* at t = 0.03\d* s; results up to", err[0]), err
     assert _strict_json(out / "metrics.json")["completed"] is False
 
 

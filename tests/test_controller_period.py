@@ -1,0 +1,42 @@
+"""The controller period a scenario gives is honoured or refused, never dropped."""
+
+from __future__ import annotations
+
+import json
+
+from conftest import SCENARIOS
+from robocosim.orchestrator.cli import main
+
+
+def _scenario(tmp_path, period):
+    text = (SCENARIOS / "sim2_task_space.toml").read_text()
+    text = text.replace("period = 1e-4", f"period = {period}").replace(
+        '"systems/motor_arm"', f'"{SCENARIOS}/systems/motor_arm"')
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_new_step_with_a_period_not_at_the_step_is_refused(fmus, tmp_path, capsys):
+    """period 2e-4 at a 1e-4 step (every 2nd step): --step-size 1.5e-4 alone would have
+    made the controller sample at 1.5e-4, silently."""
+    code = main(["run", str(_scenario(tmp_path, "2e-4")), "--step-size", "1.5e-4",
+                 "--stop-time", "0.01", "--no-plots", "--output-dir", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "controller samples every 0.0002 s, not at its step (0.0001 s)" in err
+    assert "--controller-period" in err
+
+
+def test_a_period_at_the_step_follows_it_and_says_so(fmus, tmp_path, capsys):
+    """period = step: the controller follows --step-size; the summary and run.json say the
+    period it ran at, as given (3e-4, not 0.00030000000000000003)."""
+    out = tmp_path / "o"
+    assert main(["run", str(_scenario(tmp_path, "1e-4")), "--step-size", "2e-4",
+                 "--stop-time", "0.01", "--no-plots", "--output-dir", str(out)]) == 0
+    assert "controller task_space every 0.0002 s, step 0.0002 s" in capsys.readouterr().out
+    out2 = tmp_path / "o2"
+    assert main(["run", str(_scenario(tmp_path, "1e-4")), "--controller-period", "3e-4",
+                 "--stop-time", "0.01", "--no-plots", "--output-dir", str(out2)]) == 0
+    run = json.loads((out2 / "run.json").read_text())
+    assert repr(run["controller_period_s"]) == "0.0003"
