@@ -193,7 +193,16 @@ def _add_reference(scenario, result, out, metrics, writer):
     # controller's initial state, the scenario's), typed, in the order they were applied
     same_plant = scenario.copy(start_values=dict(result.start_values),
                                initial_from_controller=False)
-    reference = run_reference(same_plant)
+    try:
+        reference = run_reference(same_plant)
+    except (KeyboardInterrupt, SystemExit):  # Ctrl-C, SIGTERM: metrics.json says so
+        metrics["cosim_error_mm"] = None
+        metrics["reference_note"] = ("the monolithic reference (--reference) was "
+                                     "interrupted: not computed")
+        write_json(out / "metrics.json", metrics)
+        print("robocosim: --reference interrupted: the co-simulation's files are whole, "
+              "metrics.json has no cosim_error_mm", file=sys.stderr)
+        raise
     write_csv(out / "reference.csv", reference)
     metrics["cosim_error_mm"] = cosim_error_mm(result.results, reference)
     write_json(out / "metrics.json", metrics)

@@ -40,3 +40,21 @@ def test_a_period_at_the_step_follows_it_and_says_so(fmus, tmp_path, capsys):
                  "--stop-time", "0.01", "--no-plots", "--output-dir", str(out2)]) == 0
     run = json.loads((out2 / "run.json").read_text())
     assert repr(run["controller_period_s"]) == "0.0003"
+
+
+def test_an_interrupted_reference_is_said_in_the_metrics(fmus, tmp_path, monkeypatch, capsys):
+    """Ctrl-C or SIGTERM while --reference integrates (after the co-simulation's files are
+    written): metrics.json says the reference was not computed (before: nothing said it)."""
+    from robocosim.orchestrator.studies import reference
+
+    def interrupted(sc):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reference, "run_reference", interrupted)
+    out = tmp_path / "o"
+    code = main(["run", str(SCENARIOS / "sim2_task_space.toml"), "--reference",
+                 "--stop-time", "0.01", "--no-plots", "--output-dir", str(out)])
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert code == 130 and metrics["cosim_error_mm"] is None
+    assert "interrupted: not computed" in metrics["reference_note"]
+    assert "--reference interrupted" in capsys.readouterr().err
