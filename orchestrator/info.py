@@ -17,9 +17,15 @@ def _is_system(path: Path) -> bool:
 
 
 def _not_a_scenario(path: Path) -> None:
+    """Refuse, by kind, a file that is neither an FMU nor an SSP system."""
     if path.suffix.lower() == ".toml":
         raise RobocosimError(f"{path}: a scenario; info and validate take an FMU or an SSP "
                              "system (robocosim check takes a scenario)")
+    if path.exists() and not path.is_dir() \
+            and path.suffix.lower() not in (".fmu", ".ssd", ".ssp", ".xml"):
+        raise RobocosimError(f"{path}: a {path.suffix or 'suffix-less'} file; info and "
+                             "validate take an FMU (.fmu) or an SSP system (.ssd, .ssp or a "
+                             "folder holding SystemStructure.ssd)")
 
 
 def describe(path: Path) -> str:

@@ -58,3 +58,14 @@ def test_an_interrupted_reference_is_said_in_the_metrics(fmus, tmp_path, monkeyp
     assert code == 130 and metrics["cosim_error_mm"] is None
     assert "interrupted: not computed" in metrics["reference_note"]
     assert "--reference interrupted" in capsys.readouterr().err
+
+
+def test_info_and_validate_refuse_a_file_of_another_kind(tmp_path, capsys):
+    """A results.csv given to validate: refused by kind, exit 2 (was: 'not a valid FMU
+    (zip) file', exit 1, as for a broken FMU)."""
+    csv = tmp_path / "results.csv"
+    csv.write_text('"time"\n0\n')
+    for command in ("info", "validate"):
+        assert main([command, str(csv)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "a .csv file; info and validate take an FMU" in err
