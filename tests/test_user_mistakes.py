@@ -1,4 +1,5 @@
-"""The controller period a scenario gives is honoured or refused, never dropped."""
+"""A new user's mistakes, each honoured exactly or refused by name: a controller period, an
+interrupted reference, a file of another kind."""
 
 from __future__ import annotations
 
