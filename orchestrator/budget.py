@@ -74,7 +74,7 @@ class RecordingPlan:
 
 
 def plan_recording(rows: int, columns: int, csv_folder=None, keep: bool | None = None,
-                   where: str = "run") -> RecordingPlan:
+                   where: str = "run", least: bool = False) -> RecordingPlan:
     """Decide where a recording of `rows` x `columns` goes, or refuse it before step 1.
 
     Without `csv_folder` the recording must fit the memory budget. With it, it must
@@ -82,12 +82,15 @@ def plan_recording(rows: int, columns: int, csv_folder=None, keep: bool | None =
     so: then it must fit), else it is streamed to the file only.
     """
     plan = RecordingPlan(rows, columns, keep_in_memory=True)
-    size = f"{rows} rows x {columns} columns"
+    # least: the columns are not known yet (before the FMUs load), `columns` is a floor
+    size = f"{rows} rows x {'at least ' if least else ''}{columns} columns"
+    about = "at least" if least else "about"
     if csv_folder is not None:
         free = disk_free(csv_folder)
         if free is not None and plan.csv_bytes > free:
             raise ScenarioError(
-                f"{where}: results.csv would take about {human(plan.csv_bytes)} ({size}) and "
+                f"{where}: results.csv would take {about} {human(plan.csv_bytes)} ({size}) "
+                f"and "
                 f"{csv_folder} has {human(free)} free: {WAY_OUT}")
     available = memory_available()
     budget = None if available is None else int(available * MEMORY_SHARE)
@@ -96,5 +99,5 @@ def plan_recording(rows: int, columns: int, csv_folder=None, keep: bool | None =
         plan.keep_in_memory = fits and keep is not False
         return plan
     raise ScenarioError(
-        f"{where}: the recording would take about {human(plan.memory_bytes)} of memory "
+        f"{where}: the recording would take {about} {human(plan.memory_bytes)} of memory "
         f"({size}; the budget is half the {human(available)} available): {WAY_OUT}")

@@ -80,15 +80,16 @@ class TimeSeriesRecorder(Observer):
 
     def precheck(self, execution, n_steps: int) -> None:
         """Refuse a recording that is too big even at two columns, before any FMU loads."""
-        self._plan(execution, n_steps, 2)
+        self._plan(execution, n_steps, 2, least=True)
 
-    def _plan(self, execution, n_steps, width):
+    def _plan(self, execution, n_steps, width, least=False):
         from .budget import plan_recording
 
         sc = execution.scenario
         return plan_recording(self._rows_for(n_steps), width,
                               csv_folder=self.stream_to.parent if self.stream_to else None,
-                              keep=self.keep_request, where=str(sc.path or "run"))
+                              keep=self.keep_request, where=str(sc.path or "run"),
+                              least=least)
 
     # -- layout ----------------------------------------------------------------------
     def simulation_initialized(self, execution, n_steps):

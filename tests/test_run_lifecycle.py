@@ -181,7 +181,7 @@ def test_a_locked_folder_is_refused_and_a_default_folder_steps_past_it(fmus, tmp
 def test_a_recording_beyond_the_memory_is_refused_before_any_fmu_loads(fmus):
     sc = load_scenario(SIM2).copy(stop_time=1e2, step_size=1e-9)  # 1e11 steps
     start = time.perf_counter()
-    with pytest.raises(ScenarioError, match=r"the recording would take about [0-9.]+ [TPE]B of "
+    with pytest.raises(ScenarioError, match=r"the recording would take at least [0-9.]+ [TPE]B of "
                                             r"memory .*record_every"):
         run_scenario(sc)
     assert time.perf_counter() - start < 0.5
@@ -194,8 +194,8 @@ def test_a_results_csv_beyond_the_free_disk_is_refused_in_one_line(fmus, tmp_pat
     assert time.perf_counter() - start < 1.0
     assert code == 2
     line = _one_error_line(capsys)
-    assert re.search(r"results.csv would take about [0-9.]+ [TPE]B \(\d+ rows x 2 "
-                     r"columns\) and .* free: record fewer points", line), line
+    assert re.search(r"results.csv would take at least [0-9.]+ [TPE]B \(\d+ rows x at least "
+                     r"2 columns\) and .* free: record fewer points", line), line
     assert not (tmp_path / "o" / "results.csv").exists()
 
 
