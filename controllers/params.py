@@ -146,7 +146,10 @@ _DECIMAL = re.compile(r"[+-]?((\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|inf|infinity)",
 def _float(text: str, refuse) -> float:
     if not _DECIMAL.fullmatch(text.strip()):
         refuse()
-    return float(text)
+    value = float(text)
+    if value == 0.0 and re.search(r"[1-9]", re.split(r"[eE]", text)[0]):
+        refuse()  # 1e-400 underflows to 0.0: another number than the one typed
+    return value
 
 
 def _unquoted(text: str) -> str:

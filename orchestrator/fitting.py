@@ -26,7 +26,7 @@ from .fmu_check import check_fmu
 from .scenario import CommandLineValue, PortEntry
 from .slave import close_matches
 from .system import Connection, Endpoint, SystemStructure, connection_problems
-from .typed_text import is_decimal
+from .typed_text import decimal_value, is_decimal
 from .units import IDENTITY, Conversion, conversion, known_units, unit_of_variable, units_of
 
 #: capability flag -> what robocosim needs it for
@@ -568,7 +568,10 @@ def typed_value(vtype: str, value, where: str):
         if text is not None:
             if not is_decimal(text):  # float() also takes 1_0 and other digits
                 raise RobocosimError(f"{where} is {vtype}: '{text}' is not a number")
-            value = float(text)
+            try:
+                value = decimal_value(text)
+            except ValueError as err:
+                raise RobocosimError(f"{where} is {vtype}: {err}") from None
         elif isinstance(value, bool) or not isinstance(value, (int, float)):
             raise RobocosimError(f"{where} is {vtype}: got {value!r}")
         if not math.isfinite(value):

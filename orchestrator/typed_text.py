@@ -19,11 +19,24 @@ def is_decimal(text: str) -> bool:
     return DECIMAL.fullmatch(text.strip()) is not None
 
 
+def decimal_value(text: str) -> float:
+    """float(text) of a decimal (is_decimal), refused when it underflows: 1e-400 would
+    read as 0.0, another number than the one typed."""
+    value = float(text)
+    mantissa = re.split(r"[eE]", text.strip())[0]
+    if value == 0.0 and re.search(r"[1-9]", mantissa):
+        raise ValueError(f"{text.strip()} is too small for a double: it would be 0.0")
+    return value
+
+
 def option_float(text: str) -> float:
     """argparse type of a float option: the value checked as typed."""
     if not is_decimal(text):
         raise argparse.ArgumentTypeError(f"invalid number: {text!r}")
-    return float(text)
+    try:
+        return decimal_value(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def option_int(text: str) -> int:

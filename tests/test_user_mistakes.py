@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from conftest import SCENARIOS
 from robocosim.orchestrator.cli import main
 
@@ -70,3 +71,19 @@ def test_info_and_validate_refuse_a_file_of_another_kind(tmp_path, capsys):
         assert main([command, str(csv)]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "a .csv file; info and validate take an FMU" in err
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--set", "arm.m2=1e-400"], "arm.m2) is Real: 1e-400 is too small for a double"),
+    (["--stop-time", "1e-400"], "--stop-time: 1e-400 is too small for a double"),
+    (["--set", "controller.beta=1e-400"], "parameter beta = '1e-400'"),
+])
+def test_a_number_that_underflows_is_refused_not_read_as_zero(fmus, tmp_path, capsys, args,
+                                                              says):
+    try:
+        code = main(["run", str(SCENARIOS / "sim2_task_space.toml"), "--no-plots",
+                     "--output-dir", str(tmp_path / "o"), *args])
+    except SystemExit as done:  # argparse's own refusal of an option's value
+        code = done.code
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and says in err, err
