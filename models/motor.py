@@ -49,10 +49,12 @@ class MotorParameters:
         for name in ("L", "R", "H"):
             for k, v in enumerate(getattr(self, name)):
                 if not (math.isfinite(v) and v > 0.0):
-                    raise ValueError(f"motor parameter {name}[{k}] = {v!r} must be finite and > 0")
+                    raise ValueError(f"motor parameter {name}{k + 1} (motor {k + 1}'s {name}) "
+                                     f"= {v!r} must be finite and > 0")
         for k, v in enumerate(self.Kb):
             if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"motor parameter Kb[{k}] = {v!r} must be finite and >= 0")
+                raise ValueError(f"motor parameter Kb{k + 1} (motor {k + 1}'s Kb) = {v!r} "
+                                 "must be finite and >= 0")
 
     @property
     def n(self) -> int:

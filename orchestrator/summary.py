@@ -33,7 +33,9 @@ def print_summary(result, metrics: dict, files=(), stream=None) -> None:
     for key, label, unit in UNITS:
         value = metrics.get(key)
         if value is not None:
-            shown = f"{value:12.4f}" if abs(value) < 1e7 else f"{value:12.4e}"
+            # 4 decimals, or 4 significant digits where those would round it away
+            shown = (f"{value:12.4f}" if 1e-2 <= abs(value) < 1e7 or value == 0
+                     else f"{value:12.4g}" if abs(value) < 1e7 else f"{value:12.4e}")
             print(f"  {label:<32s} {shown} {unit}", file=out)
     if files:
         print(f"files      {files[0].parent}/: " + ", ".join(f.name for f in files), file=out)

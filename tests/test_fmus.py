@@ -164,7 +164,7 @@ def test_non_physical_parameter_is_refused_at_initialization(motor_fmu, caplog):
         s.setup(0.0)
         s.enter_initialization_mode()
         s.set_value("L1", -0.1)
-        with pytest.raises(FmuError, match=r"L\[0\] = -0.1 must be finite and > 0"):
+        with pytest.raises(FmuError, match=r"L1 \(motor 1.s L\) = -0.1 must be finite and > 0"):
             s.exit_initialization_mode()
     finally:
         s.free()
