@@ -61,7 +61,9 @@ def _describe_system(path: Path) -> str:
 
     s = read_system(path)
     lines = [f"{path}: system '{s.name}'", "  components:"]
-    lines += [f"    {name:<10} {src}" for name, src in s.components.items()]
+    lines += [f"    {name:<10} {src}" + ("" if Path(src).exists() else "   (NOT FOUND: run and "
+                                            "validate refuse the system)")
+              for name, src in s.components.items()]
     lines.append("  system connectors:")
     lines += [f"    {name:<12} {kind}" for name, kind in s.connectors.items()]
     lines.append("  connections:")
