@@ -204,8 +204,9 @@ class Execution:
                 f"({t0:g} s to {sc.stop_time:g} s): no step would be taken; take a shorter "
                 "step or a later stop_time")
         if abs(t0 + n_steps * h - sc.stop_time) > 1e-9 * max(1.0, abs(sc.stop_time)):
-            log.warning("stop time %g s is not a whole number of %g s steps from %g s: the run "
-                        "ends at t = %.10g s", sc.stop_time, h, t0, t0 + n_steps * h)
+            log.warning("%s: stop time %g s is not a whole number of %g s steps from %g s: "
+                        "the run ends at t = %.10g s", sc.path or sc.name, sc.stop_time, h, t0,
+                        t0 + n_steps * h)
         return n_steps
 
     def run(self) -> RunResult:
