@@ -17,6 +17,7 @@ import weakref
 from collections import defaultdict, deque
 from pathlib import Path
 
+from .declared_starts import check_parameter_starts
 from .errors import FmuError, ScenarioError
 from .fmu_check import check_fmu
 from .pythonfmu_finaliser import Finaliser
@@ -180,6 +181,7 @@ class Fmi2Slave:
         self.raw_do_step = f["fmi2DoStep"]
         self._freed = False
         self.fatal = False
+        self.values_set: set[str] = set()  # names set by the master (set_value)
 
     # -- variables -------------------------------------------------------------
     def variable(self, name: str):
@@ -227,8 +229,28 @@ class Fmi2Slave:
                                start_time, stop_time is not None, stop_time or 0.0))
 
     def enter_initialization_mode(self):
+        """Enter initialization mode, then refuse an FMU whose parameters are not where its
+        model description starts them (declared_starts.py): the first moment FMI allows
+        reading them, and before the master sets any."""
         self._check("fmi2EnterInitializationMode",
                     self._call("fmi2EnterInitializationMode", "fmi2EnterInitializationMode"))
+        check_parameter_starts(self)
+
+    #: getter kind (declared_starts.GETTER) -> (FMI 2.0 function, ctypes element type)
+    _GETTERS2 = {"Real": ("fmi2GetReal", ctypes.c_double),
+                 "Integer": ("fmi2GetInteger", ctypes.c_int),
+                 "Enumeration": ("fmi2GetInteger", ctypes.c_int),
+                 "Boolean": ("fmi2GetBoolean", ctypes.c_int)}
+
+    def read_parameters(self, kind: str, vrs: list[int]) -> list:
+        """The values of the variables `vrs`, all of getter kind `kind` (one FMI call)."""
+        if kind not in self._GETTERS2:  # FMI 3.0 names in an FMI 2.0 model description
+            raise FmuError(f"{self.path}: FMI 2.0 has no variable type {kind}")
+        fname, ctype = self._GETTERS2[kind]
+        refs, values = (ctypes.c_uint * len(vrs))(*vrs), (ctype * len(vrs))()
+        self._check(f"{fname} of its parameters in initialization mode",
+                    self._call(fname, fname, refs, len(vrs), values))
+        return list(values)
 
     def exit_initialization_mode(self):
         self._check("fmi2ExitInitializationMode",
@@ -253,6 +275,7 @@ class Fmi2Slave:
                 raise ScenarioError(f"{self.name}.{name}: cannot set a {v.type} variable")
         except (TypeError, ValueError):
             raise ScenarioError(f"{self.name}.{name} is {v.type}, got {value!r}") from None
+        self.values_set.add(name)
         self._check(f"setting {name} = {value!r}", self._call(fname, fname, vr, 1, arr))
 
     def get_real(self, names) -> list[float]:
@@ -352,6 +375,7 @@ class Fmi3Slave(Fmi2Slave):
         self.raw_do_step = lambda c, t, h, new: step(c, t, h, True, *refs)
         self._freed = False
         self.fatal = False
+        self.values_set: set[str] = set()
         self._times = (0.0, None)
 
     def setup(self, start_time: float, stop_time: float | None = None):
@@ -362,6 +386,17 @@ class Fmi3Slave(Fmi2Slave):
         self._check("fmi3EnterInitializationMode", self._call(
             "fmi3EnterInitializationMode", "fmi3EnterInitializationMode", False, 0.0, t0,
             t1 is not None, t1 or 0.0))
+        check_parameter_starts(self)
+
+    def read_parameters(self, kind: str, vrs: list[int]) -> list:
+        if kind in ("Real", "Integer"):  # FMI 2.0 names in an FMI 3.0 model description
+            raise FmuError(f"{self.path}: FMI 3.0 has no variable type {kind}")
+        getter = getattr(self._fmu, "getInt64" if kind == "Enumeration" else f"get{kind}")
+        try:
+            return list(getter(vrs))
+        except Exception as err:  # fmpy raises on a failing status
+            raise FmuError(f"{self.name}: reading its parameters in initialization mode "
+                           f"failed: {err}") from None
 
     def exit_initialization_mode(self):
         self._check("fmi3ExitInitializationMode",
@@ -369,9 +404,11 @@ class Fmi3Slave(Fmi2Slave):
 
     def set_value(self, name: str, value):
         v = self.variable(name)
+        self.values_set.add(name)
         try:
-            if v.type in ("Float64", "Float32"):
-                self._fmu.setFloat64([v.valueReference], [float(value)])
+            if v.type in ("Float64", "Float32"):  # each by its own setter
+                setter = self._fmu.setFloat64 if v.type == "Float64" else self._fmu.setFloat32
+                setter([v.valueReference], [float(value)])
             elif v.type in ("Int32", "Int64", "Enumeration"):
                 setter = self._fmu.setInt32 if v.type == "Int32" else self._fmu.setInt64
                 setter([v.valueReference], [int(value)])
