@@ -8,7 +8,10 @@ that provides libpython, without robocosim installed.
 pythonfmu writes neither units nor ``ModelStructure/InitialUnknowns``; this
 step adds both (``<UnitDefinitions>`` from :mod:`units`), marks state
 get/set as supported, and checks the result with ``fmpy validate``.
-A build is skipped when the FMU already holds the digest of its sources.
+A build is skipped when the FMU already holds the digest of its sources and is the
+file the build wrote: its sha256 is recorded beside it (``NAME.fmu.sha256``, as
+``sha256sum`` writes it), so a built FMU edited or replaced in the output folder is
+rebuilt, and the build says so.
 
 The sources are read from a folder laid out as this one (default: this
 folder; ``robocosim build --sources DIR``); the bundled ``models/`` always come
@@ -48,6 +51,7 @@ C_SOURCES = {"VendorMotor": ("vendor_motor/vendor_motor.h", "vendor_motor/modelD
 
 
 NOT_BUILT_SUFFIX = ".not-built"
+SHA256_SUFFIX = ".sha256"
 
 
 class BuildError(RuntimeError):
@@ -100,6 +104,32 @@ def why_not_built(fmu: Path) -> str:
         return not_built_note(fmu).read_text(encoding="utf-8").strip()
     except (OSError, UnicodeDecodeError):
         return ""
+
+
+def sha256_record(fmu: Path) -> Path:
+    """The file beside `fmu` holding the sha256 of the FMU the build wrote."""
+    fmu = Path(fmu)
+    return fmu.with_name(fmu.name + SHA256_SUFFIX)
+
+
+def _file_sha256(path: Path) -> str:
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def _record_sha256(fmu: Path) -> None:
+    sha256_record(fmu).write_text(f"{_file_sha256(fmu)}  {fmu.name}\n", encoding="utf-8")
+
+
+def not_the_built_file(fmu: Path) -> str:
+    """Why `fmu` is not confirmed as the file the build wrote, or "" when it is."""
+    try:
+        recorded = sha256_record(fmu).read_text(encoding="utf-8").split()[0]
+    except (OSError, UnicodeDecodeError, IndexError):
+        return f"not confirmed as the build's (no {sha256_record(fmu).name} beside it)"
+    if recorded != _file_sha256(fmu):
+        return "edited or replaced since the build wrote it (sha256 differs)"
+    return ""
 
 
 def _models_dir() -> Path:
@@ -260,7 +290,10 @@ def build_fmu(name: str, out_dir: Path, force: bool = False, log=print,
     check_sources(name, sources)
     digest = source_digest(name, sources)
     note = not_built_note(target)
+    altered = ""  # why a file built from these sources is not the one the build wrote
     if target.is_file() and built_digest(target) == digest:
+        altered = not_the_built_file(target)  # then it is rebuilt, and the build says why
+    if target.is_file() and built_digest(target) == digest and not altered:
         if not force:
             note.unlink(missing_ok=True)
             log(f"{target}: up to date")
@@ -280,9 +313,12 @@ def build_fmu(name: str, out_dir: Path, force: bool = False, log=print,
     problems = validate(target)
     if problems:
         target.unlink()  # else the next build would find it "up to date"
+        sha256_record(target).unlink(missing_ok=True)
         raise BuildError(f"{target}: fmpy validate found {len(problems)} problem(s): "
                          + "; ".join(problems))
-    log(f"{target}: built and validated")
+    _record_sha256(target)
+    log(f"{target}: {altered}: rebuilt and validated" if altered
+        else f"{target}: built and validated")
     return target
 
 
@@ -298,6 +334,7 @@ def _build_c(name: str, target: Path, digest: str, sources: Path = HERE) -> None
             # an FMU from older sources must not pass for this one
             stale = target.is_file()
             target.unlink(missing_ok=True)
+            sha256_record(target).unlink(missing_ok=True)
             not_built_note(target).write_text(f"robocosim build skipped it: {err}\n",
                                               encoding="utf-8")
             raise CompilerMissing(f"{target}: not built: {err}"

@@ -191,9 +191,8 @@ def test_an_fmu_edited_in_the_build_folder_is_rebuilt_not_up_to_date(fmus, tmp_p
     code = main(["build", "--out", str(out)])
     text = capsys.readouterr().out
     assert code == 0
-    assert f"{motor}: edited or replaced since the build wrote it (sha256 differs); rebuilt" \
-        in text
-    assert f"{motor}: built and validated" in text
+    assert f"{motor}: edited or replaced since the build wrote it (sha256 differs): rebuilt " \
+        "and validated" in text
     assert f"{out / 'TwoLinkArm.fmu'}: up to date" in text  # the others untouched
     with zipfile.ZipFile(motor) as z:
         assert 'unit="mA"' not in z.read("modelDescription.xml").decode()
@@ -212,8 +211,8 @@ def test_a_built_fmu_without_its_recorded_sha256_is_rebuilt(fmus, tmp_path, caps
     name = next(out.glob("*.fmu")).stem
     lines = []
     build_fmu(name, out, log=lines.append)
-    assert lines[0] == (f"{out / (name + '.fmu')}: not confirmed as the build's (no "
-                        f"{name}.fmu.sha256 beside it); rebuilt"), lines
+    assert lines == [f"{out / (name + '.fmu')}: not confirmed as the build's (no "
+                     f"{name}.fmu.sha256 beside it): rebuilt and validated"]
     assert (out / f"{name}.fmu.sha256").is_file()
 
 
