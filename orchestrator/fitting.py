@@ -173,6 +173,7 @@ def fit_system(system: SystemStructure, replace: dict, ports: dict, scenario=Non
     fit.rows_by_port = rows
     _declared_connectors(system, fit, replace, rows)
     _shared_inputs(rows, fit)
+    _shared_outputs(system, rows, fit, entries)
     drives, fed = connected_system_connectors(system)
     for name, kind in system.connectors.items():
         if (kind == "output" and name not in fed) or (kind != "output" and name not in drives):
@@ -341,6 +342,44 @@ def _shared_inputs(rows, fit) -> None:
                                 f"{fit.system.components[inst].name} share valueReference "
                                 f"{v.valueReference}: setting one sets the other")
         seen.setdefault(key, v.name)
+
+
+def _listed(names) -> str:
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
+
+
+def _shared_outputs(system, rows, fit, entries) -> None:
+    """Two connectors of one component that read one FMU output (by one name, or by two
+    aliases: one value reference) would pass one value for two, and leave an output the
+    system means unread; refused (two connectors onto one input are: connection_problems)."""
+    for inst, md in fit.model_descriptions.items():
+        by_name = {v.name: v for v in md.modelVariables}
+        readers: dict[tuple, list[PortRow]] = {}
+        for (i, _conn), r in sorted(rows.items()):
+            if i == inst and not r.problem and r.causality in ("output", "calculatedParameter"):
+                v = by_name[r.variable]
+                readers.setdefault((v.type, v.valueReference), []).append(r)
+        read = set(readers)
+        for (_type, vr), group in readers.items():
+            if len(group) < 2:
+                continue
+            first = group[0].variable
+            aliases = sorted({r.variable for r in group} - {first})
+            mapped = [entries[f"{inst}.{r.connector}"].where for r in group
+                      if f"{inst}.{r.connector}" in entries]
+            unread = [v.name for v in md.modelVariables if v.causality == "output"
+                      and (v.type, v.valueReference) not in read]
+            fmu = fit.system.components[inst].name
+            fit.problems.append(
+                f"{'; '.join(mapped) or system.where or system.path}: connectors "
+                f"{_listed([f'{inst}.{r.connector}' for r in group])} "
+                f"{'both' if len(group) == 2 else 'all'} read {first} of {fmu}"
+                + (f" ({_listed(aliases)} {'is an alias' if len(aliases) == 1 else 'are aliases'}"
+                   f" of it, valueReference {vr})" if aliases else "")
+                + f": one output would stand for {len(group)}; map each connector to a "
+                "variable of its own" + (f" (outputs of {fmu} no connector reads: "
+                             f"{', '.join(unread[:5])}{' ...' if len(unread) > 5 else ''})"
+                             if unread else ""))
 
 
 def _port_rows(system, fit, entries, originals) -> dict:

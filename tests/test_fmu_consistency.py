@@ -259,3 +259,28 @@ def test_two_connectors_onto_aliases_of_one_output_are_refused(vendor_fmu, tmp_p
     assert code == 1, out
     assert re.search(r"connectors motor.i1 and motor.i2 both read I_a1 of Aliased.fmu "
                      r"\(I_a1_alias is an alias of it, valueReference \d+\)", out), out
+
+
+def test_an_ssd_connecting_two_aliases_of_one_output_is_refused(fmus, tmp_path, capsys):
+    """No [ports]: the SSD itself names two variables the FMU declares as one."""
+    from conftest import write_ssd
+
+    def alias(text):
+        m = re.search(r'<ScalarVariable name="tau1".*?</ScalarVariable>', text, re.S)
+        twin = m.group(0).replace('name="tau1"', 'name="torque1"')
+        return text.replace("</ModelVariables>", twin + "\n</ModelVariables>", 1)
+
+    motor = _copy_with_description(fmus["Motor"], tmp_path / "Motor.fmu", alias)
+    ssd = write_ssd(tmp_path / "s.ssd", {"motor": motor, "arm": fmus["TwoLinkArm"]},
+                    [("motor.tau1", "arm.tau1"), ("motor.torque1", "arm.tau2")])
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(f'name = "s"\nsystem = "{ssd}"\n\n[simulation]\nstop_time = 0.01\n'
+                        'step_size = 1e-3\n')
+    code = main(["check", str(scenario)])
+    out = capsys.readouterr().out
+    assert code == 1, out
+    assert re.search(rf"{re.escape(str(ssd))}: connectors motor.tau1 and motor.torque1 both "
+                     r"read tau1 of Motor.fmu \(torque1 is an alias of it, valueReference \d+\)",
+                     out), out
+    code, _, err = _run(scenario, tmp_path, capsys)
+    assert code == 2 and len(err) == 1 and "motor.torque1" in err[0], err
