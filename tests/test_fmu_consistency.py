@@ -167,6 +167,25 @@ def test_start_values_the_scenario_sets_are_applied_after_the_check(fmus, tmp_pa
         s.free()
 
 
+def test_a_parameter_the_master_set_before_initialization_is_not_compared(fmus, tmp_path):
+    """FMI 2.0 lets a master set an exact parameter before initialization mode: its value
+    is then the master's, not the code's start; the other parameters are still compared."""
+    def edit(text):
+        return _set_start("R1", "3")(_set_start("L1", "0.05")(text))
+
+    edited = _copy_with_description(fmus["Motor"], tmp_path / "Motor.fmu", edit)
+    s = open_slave(edited, "m")
+    try:
+        s.setup(0.0)
+        s.set_value("L1", 0.07)
+        with pytest.raises(FmuError) as caught:
+            s.enter_initialization_mode()
+    finally:
+        s.free()
+    assert "R1 is declared start=\"3\" but the code has 1.0" in str(caught.value)
+    assert "L1" not in str(caught.value)
+
+
 # -- 2. a built FMU edited in the build folder --------------------------------------------
 def _sha256(path):
     return hashlib.sha256(path.read_bytes()).hexdigest()
