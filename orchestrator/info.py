@@ -90,7 +90,12 @@ def validate_file(path: Path) -> list[str]:
         return [str(err)]
     from fmpy.validation import validate_fmu
 
-    return [f"{path}: {p}" for p in validate_fmu(str(path))]
+    problems = [f"{path}: {p}" for p in validate_fmu(str(path))]
+    if not problems:  # the code starts its parameters where the description says
+        from .declared_starts import parameter_start_problems
+
+        problems = parameter_start_problems(path)
+    return problems
 
 
 def _validate_system(path: Path) -> list[str]:

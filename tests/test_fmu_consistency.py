@@ -93,6 +93,18 @@ def test_an_edited_parameter_start_is_refused_by_file_variable_and_both_values(
         len((tmp_path / "out" / "results.csv").read_text().splitlines()) <= 1
 
 
+def test_validate_instantiates_the_fmu_and_reports_the_disagreement(fmus, tmp_path, capsys):
+    edited = _copy_with_description(fmus["Motor"], tmp_path / "Motor.fmu", _set_start("L1",
+                                                                                       "0.05"))
+    assert main(["validate", str(edited)]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[-1] == f"{edited}: 1 problem(s)"
+    assert lines[0].startswith(f"{edited}: {DISAGREE}") and 'L1 is declared start="0.05"' \
+        in lines[0]
+    assert main(["validate", str(fmus["Motor"])]) == 0
+    assert capsys.readouterr().out == f"{fmus['Motor']}: 0 problem(s)\n"
+
+
 def test_integer_and_boolean_parameters_are_compared_and_every_difference_named(
         fmus, tmp_path):
     def edit(text):
