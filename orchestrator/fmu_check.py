@@ -79,11 +79,32 @@ def _declared_version(path: Path) -> str:
     return root.get("fmiVersion", "?")
 
 
+#: sha256 of an FMU's bytes -> its checked model description: a run checks each FMU when
+#: it fits the system and again when it loads it. Keyed by content, never by name or time,
+#: so an FMU edited or rebuilt in between is checked afresh (the model descriptions are
+#: read, never changed, by robocosim).
+_CHECKED: dict[str, object] = {}
+
+
 def check_fmu(path) -> object:
     """Return the fmpy ModelDescription of a usable co-simulation FMU, or raise FmuError."""
-    from fmpy import read_model_description
+    from .provenance import file_digest
 
     path = Path(path)
+    digest = file_digest(path) if path.is_file() else None
+    if digest is not None and digest in _CHECKED:
+        return _CHECKED[digest]
+    md = _check_fmu(path)
+    if digest is not None:
+        if len(_CHECKED) >= 64:
+            _CHECKED.clear()
+        _CHECKED[digest] = md
+    return md
+
+
+def _check_fmu(path: Path) -> object:
+    from fmpy import read_model_description
+
     if not path.exists():
         from robocosim.fmus.build import why_not_built
 

@@ -12,6 +12,7 @@ with a unit nobody defines is refused unless the user states the conversion.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -107,7 +108,13 @@ COMMON_UNITS = {
 
 def known_units() -> dict[str, Unit]:
     """Units robocosim knows by name: those its FMUs declare (fmus/units.py) and
-    :data:`COMMON_UNITS`. A unit an FMU or SSD defines itself takes precedence."""
+    :data:`COMMON_UNITS`. A unit an FMU or SSD defines itself takes precedence.
+    A new dict each call (the Units are frozen), made from one table built once."""
+    return dict(_known_units())
+
+
+@functools.lru_cache(maxsize=1)
+def _known_units() -> dict[str, Unit]:
     from robocosim.fmus.units import UNITS
 
     out = {name: Unit(name, tuple(int(exp.get(e, 0)) for e in EXPONENTS))
