@@ -72,13 +72,9 @@ def _claim_output_dir(args, scenario):
 
 
 def _forget_refused_folder(out: Path) -> None:
-    """A folder holding nothing but the run's lock file is removed with it."""
-    from .run_folder import LOCK_NAME
-
+    """A folder left empty (its lock file is gone with the lock) is removed."""
     try:
-        if [p.name for p in out.iterdir()] == [LOCK_NAME]:
-            (out / LOCK_NAME).unlink()
-            out.rmdir()
+        out.rmdir()  # only an empty folder
     except OSError:
         pass
 
@@ -223,11 +219,9 @@ def _sweep(args) -> int:
     from .studies.sweep import (
         Stability,
         SweepPlan,
-        make_client,
         parse_floats,
         parse_param_axis,
         prepare,
-        run_sweep,
     )
 
     # every option is refused here, before a cluster starts or an FMU is loaded
@@ -275,8 +269,17 @@ def _sweep(args) -> int:
     out = Path(args.output_dir)
     for note in prepare(plan, out, tol, args.margin_tol):
         print(f"robocosim: note: {note}", file=sys.stderr)
+    from .run_folder import claim_study_folder
+
+    with claim_study_folder(out, "sweep") as lock:  # held until the report is written
+        return _sweep_in(args, plan, out, stable, tol, lock)
+
+
+def _sweep_in(args, plan, out, stable, tol, lock) -> int:
     import signal
     import threading
+
+    from .studies.sweep import make_client, run_sweep
 
     main_thread = threading.current_thread() is threading.main_thread()
     # SIGTERM as an exit, so that the cluster is closed and runs.csv is left whole
@@ -284,7 +287,8 @@ def _sweep(args) -> int:
     try:
         client, cluster = make_client(args.scheduler, args.workers, args.scheduler_timeout)
         try:
-            result = run_sweep(plan, out, client, stable, tol, margin_tol=args.margin_tol)
+            result = run_sweep(plan, out, client, stable, tol, margin_tol=args.margin_tol,
+                               lock=lock)
         finally:
             for name in ("distributed", "distributed.client"):  # shutdown chatter
                 logging.getLogger(name).setLevel(logging.CRITICAL)
@@ -353,11 +357,54 @@ exit codes:
   130  interrupted (Ctrl-C)"""
 
 
+#: where a parse keeps the single-valued options given so far (removed when it ends)
+_GIVEN = "_robocosim_options_given"
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse with a usage mistake as one line (the usage itself is in --help)."""
 
     def error(self, message):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    def _get_values(self, action, arg_strings):
+        action.typed = arg_strings  # the text as typed, for _GivenOnce's message
+        return super()._get_values(action, arg_strings)
+
+    def parse_known_args(self, args=None, namespace=None):
+        namespace, rest = super().parse_known_args(args, namespace)
+        vars(namespace).pop(_GIVEN, None)
+        return namespace, rest
+
+
+class _GivenOnce:
+    """A single-valued option given twice is refused, naming both values: argparse would
+    keep the last one without a word (`--stop-time 1 --stop-time 2` ran to 2 s)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        typed = getattr(self, "typed", None)
+        typed = " ".join(typed) if isinstance(typed, list) else values
+        given = vars(namespace).setdefault(_GIVEN, {})
+        if self.dest in given:
+            first_option, first = given[self.dest]
+            raise argparse.ArgumentError(
+                self, f"given twice ({first_option} {first!s} and {option_string} "
+                      f"{typed!s}); give it once")
+        given[self.dest] = (option_string, typed)
+        super().__call__(parser, namespace, values, option_string)
+
+
+def refuse_repeated_options(parser: argparse.ArgumentParser) -> None:
+    """Every option that takes one value, of `parser` and its subcommands, refuses to be
+    given twice (options that append, `--set`, `--param`, ..., are repeatable by design,
+    and a flag given twice says the same thing twice)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                refuse_repeated_options(sub)
+        elif (type(action) is argparse._StoreAction and action.option_strings
+              and action.nargs in (None, "?")):
+            action.__class__ = _ONCE
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -551,7 +598,11 @@ def make_parser() -> argparse.ArgumentParser:
     rp.add_argument("--scenarios", type=Path, default=None,
                     help="folder with the five scenario files (default: scenarios/)")
     rp.set_defaults(func=_reproduce)
+    refuse_repeated_options(p)
     return p
+
+
+_ONCE = type("GivenOnceStore", (_GivenOnce, argparse._StoreAction), {})
 
 
 def main(argv=None) -> int:

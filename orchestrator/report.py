@@ -213,6 +213,12 @@ def _text(root: Path, path: Path) -> str:
 
 
 def report_command(args) -> int:
+    from .run_folder import FolderBusy, busy
+
+    who = busy(Path(args.folder))
+    if who is not None:  # its files are still being written: a report now would be stale
+        raise FolderBusy(f"{args.folder}: busy: {who} is writing into this folder; report "
+                         "it when that has finished")
     path = write_report(Path(args.folder), args.scenario)
     print(f"written: {path}")
     return 0

@@ -198,18 +198,34 @@ def _period_notes(plan, scenario) -> list[str]:
         if left else []
 
 
-def prepare_output(out: Path) -> None:
+def prepare_output(out: Path):
+    """The study's folder locked (until the study and its report are written), refused
+    when busy or holding another kind of result (run_folder); its runs.csv checked."""
+    from ..run_folder import claim_study_folder
     from .robustness_table import StudyTable
 
     if not str(out).strip():
         raise ScenarioError("--output-dir '': give a folder")
-    if out.exists() and not out.is_dir():
-        raise ScenarioError(f"--output-dir {out}: is a file, not a folder")
-    out.mkdir(parents=True, exist_ok=True)
-    StudyTable(out / "runs.csv").close()  # a foreign or locked runs.csv refused now
+    lock = claim_study_folder(out, "robustness study")
+    try:
+        StudyTable(out / "runs.csv").close()  # a foreign or locked runs.csv refused now
+    except BaseException:
+        lock.release()
+        raise
+    return lock
 
 
 def command(args) -> int:
+    plan, notes = plan_from_args(args)
+    if not str(args.output_dir).strip():
+        raise ScenarioError(f"--output-dir {str(args.output_dir)!r}: give a folder (not the "
+                            "current one)")
+    out = Path(args.output_dir)
+    with prepare_output(out):
+        return _study_in(args, plan, notes, out)
+
+
+def _study_in(args, plan, notes, out) -> int:
     import signal
     import threading
 
@@ -217,12 +233,6 @@ def command(args) -> int:
     from .robustness import LazyClient, run_study
     from .runner import make_client
 
-    plan, notes = plan_from_args(args)
-    if not str(args.output_dir).strip():
-        raise ScenarioError(f"--output-dir {str(args.output_dir)!r}: give a folder (not the "
-                            "current one)")
-    out = Path(args.output_dir)
-    prepare_output(out)
     for note in notes:
         print(f"robocosim: note: {note}", file=sys.stderr)
     main_thread = threading.current_thread() is threading.main_thread()

@@ -393,9 +393,10 @@ def bracket(rows: list[dict], stable: Stability):
 
 
 def prepare(plan: SweepPlan, output_dir: Path, bisect_tol: float | None = 0.1,
-            margin_tol: float = 0.02) -> list[str]:
+            margin_tol: float = 0.02, lock=None) -> list[str]:
     """Everything a sweep checks before it starts: the plan against its scenario, the
-    tolerances, the margin's settings (resolved when "auto"), and the output folder with
+    tolerances, the margin's settings (resolved when "auto"), and the output folder (busy,
+    or holding another kind of result: refused; unless this process holds its `lock`) with
     its runs.csv (torn rows dropped, a foreign header refused). Returns notes for the user."""
     from ..scenario import load_scenario
     from .checks import check_margin_tol
@@ -406,8 +407,10 @@ def prepare(plan: SweepPlan, output_dir: Path, bisect_tol: float | None = 0.1,
     notes = check_plan(plan, scenario)
     _resolve_margin(plan, scenario)
     out = Path(output_dir)
-    if out.exists() and not out.is_dir():
-        raise ScenarioError(f"--output-dir {out}: is a file, not a folder")
+    if lock is None:
+        from ..run_folder import check_study_folder
+
+        check_study_folder(out, "sweep")
     out.mkdir(parents=True, exist_ok=True)
     RunTable(out / "runs.csv").close()
     return notes
@@ -458,14 +461,15 @@ def plan_rows(plan: SweepPlan, rows) -> list[dict]:
 
 def run_sweep(plan: SweepPlan, output_dir: Path, client, stable: Stability = Stability(),
               bisect_tol: float | None = 0.1, progress: bool = True, log=print,
-              margin_tol: float = 0.02) -> dict:
+              margin_tol: float = 0.02, lock=None) -> dict:
     """The grid, then the margin's roots and the threshold bisection; returns per
     configuration the maximum stable step from the margin (``max_stable_step``: the
     bracket dicts of margin_roots) and the thresholds' bracket
     (``threshold_max_stable_step``), and how many of this plan's runs there are and how
-    many failed (``runs``, ``failed``)."""
+    many failed (``runs``, ``failed``). `lock`: the folder's lock, when the caller holds it
+    (run_folder.claim_study_folder)."""
     plan.inputs = None  # digest the inputs as they are now, not as a previous sweep saw them
-    prepare(plan, output_dir, bisect_tol, margin_tol)
+    prepare(plan, output_dir, bisect_tol, margin_tol, lock)
     out = Path(output_dir)
     table = RunTable(out / "runs.csv")
     specs = plan.specs()
