@@ -204,3 +204,79 @@ def test_a_lock_taken_on_a_removed_lock_file_is_taken_again(tmp_path, monkeypatc
     monkeypatch.undo()
     others[0].release()
     assert not (tmp_path / LOCK_NAME).exists()
+
+
+# -- 3. a mistake every run would hit, found before the cluster ------------------------------
+
+@pytest.fixture(scope="module")
+def scheduler(fmus):
+    """One single-worker LocalCluster for the module: its address."""
+    from robocosim.orchestrator.studies.runner import make_client
+
+    client, local = make_client(workers=1)
+    yield local.scheduler_address
+    client.close()
+    local.close()
+
+
+def _closed_loop_sweep(out, *more):
+    return main(["sweep", str(CLOSED), "--stop-time", "0.01", "--no-margin", "--no-bisect",
+                 "--workers", "1", "--output-dir", str(out), *more])
+
+
+@pytest.mark.parametrize("more, words", [
+    (["--step-sizes", "1e-4", "--controller", "task_space"],
+     r"the runs of jacobi/zoh/task_space at step 0\.0001 s would all fail before their first "
+     r"step: .*sim2_closed_loop\.toml: controller 'task_space' needs system input "
+     r"connector\(s\) u1, u2"),
+    (["--step-sizes", "1e-4", "--algorithms", "jacobi,implicit"],
+     r"the runs of implicit/zoh at step 0\.0001 s would all fail before their first step: "
+     r".*algorithm 'implicit' would iterate the measurements of the controller FMU"),
+    (["--step-sizes", "1e-4,2e-4"],
+     r"--step-sizes 0\.0002: the controller FMU 'controller' samples every 0\.0001 s \(its "
+     r"parameter controller\.period\), which is no whole number of 0\.0002 s steps: .*"
+     r"--param controller\.period=P"),
+    (["--step-sizes", "1e-4,2e-4", "--param", "controller.period=1e-4,2e-4"],
+     r"--step-sizes 0\.0002: the controller FMU 'controller' samples every 0\.0001 s"),
+])
+def test_a_sweep_whose_runs_would_all_fail_is_refused_before_a_cluster(fmus, tmp_path, capsys,
+                                                                        more, words):
+    import time
+
+    out = tmp_path / "s"
+    t0 = time.perf_counter()
+    assert _closed_loop_sweep(out, *more) == 2  # was: exit 1, a grid of failed rows
+    took = time.perf_counter() - t0
+    line = _one_error_line(capsys)
+    assert re.fullmatch("robocosim: error: " + words + ".*", line), line
+    assert not (out / "runs.csv").exists() and took < 5  # no cluster was started
+
+
+def test_a_robustness_study_whose_runs_would_all_fail_is_refused(fmus, tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["robustness", str(CLOSED), "--controller", "task_space", "--step-sizes",
+                 "1e-4", "--stop-time", "0.06", "--vary", "arm.m2=0.5:1", "--criterion",
+                 "max_task_error_mm<=20", "--output-dir", str(out)]) == 2
+    assert ("the runs of jacobi/zoh/task_space at step 0.0001 s would all fail before their "
+            "first step" in _one_error_line(capsys))
+    assert not out.exists()
+
+
+def test_the_controller_fmus_period_set_by_param_runs_at_a_longer_step(scheduler, tmp_path,
+                                                                       capsys):
+    """--param controller.period sets the controller FMU's own parameter (it was refused:
+    "no controller"); the sweep's run is the run `robocosim run --set` makes."""
+    out = tmp_path / "s"
+    assert main(["sweep", str(CLOSED), "--stop-time", "0.01", "--no-margin", "--no-bisect",
+                 "--scheduler", scheduler, "--output-dir", str(out), "--step-sizes", "2e-4",
+                 "--param", "controller.period=2e-4"]) == 0, capsys.readouterr().err
+    with (out / "runs.csv").open() as f:
+        (row,) = list(__import__("csv").DictReader(f))
+    assert row["status"] == "ok", row["error"]
+    single = tmp_path / "one"
+    assert main(["run", str(CLOSED), "--stop-time", "0.01", "--step-size", "2e-4", "--set",
+                 "controller.period=2e-4", "--no-plots", "--output-dir", str(single)]) == 0
+    metrics = json.loads((single / "metrics.json").read_text())
+    assert metrics["completed"] and metrics["steps"] == 50
+    assert float(row["max_task_error_mm"]) == metrics["max_task_error_mm"]
+    assert float(row["max_voltage_V"]) == metrics["max_voltage_V"]

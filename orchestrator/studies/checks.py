@@ -7,6 +7,7 @@ of 0), never starting (no workers) or running forever (an infinite stop time).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -206,6 +207,8 @@ def check_controllers(plan, scenario) -> None:
                   if k.startswith("controller.")}
     names = [c or scenario.controller for c in plan.controllers]
     if ctl_params and None in names:
+        if _controller_fmu_instance(plan, scenario):
+            return  # controller.NAME is the FMU's start value (check_start_value_axes)
         raise ScenarioError(f"--param controller.{next(iter(ctl_params))}: {scenario.path} has "
                             "no controller (add --controller NAME)")
     period = min(plan.step_sizes)
@@ -255,7 +258,8 @@ def check_start_value_axes(plan, scenario) -> None:
     from ..fitting import fit_system
     from ..system import read_system
 
-    names = [k for k in plan.params if not k.startswith("controller.")]
+    fmu = _controller_fmu_instance(plan, scenario)
+    names = [k for k in plan.params if fmu or not k.startswith("controller.")]
     if not names:
         return
     system = read_system(scenario.system)
@@ -267,6 +271,16 @@ def check_start_value_axes(plan, scenario) -> None:
             problem = fit.check_value(name, value, f"--param {name}")
             if problem:
                 raise ScenarioError(problem)
+
+
+def _controller_fmu_instance(plan, scenario) -> bool:
+    """No run has a Python controller, and the system has an instance named `controller`
+    (a controller FMU): `controller.NAME` is then that instance's variable, as with --set."""
+    from ..system import read_system
+
+    if any(c or scenario.controller for c in plan.controllers):
+        return False
+    return "controller" in read_system(scenario.system).components
 
 
 def check_plan(plan, scenario) -> list[str]:
@@ -285,7 +299,86 @@ def check_plan(plan, scenario) -> list[str]:
     check_controllers(plan, scenario)
     check_start_value_axes(plan, scenario)
     check_input_derivatives(plan, scenario)
+    check_runs_start(plan, scenario)
     return notes
+
+
+#: robocosim's controller FMU (fmus/controller_fmu.py), as its model description names it
+CONTROLLER_FMU = ("Controller", "The paper's discrete-time control laws")
+
+
+def check_runs_start(plan, scenario) -> None:
+    """What every run checks before its first step, done here before a cluster: the
+    scenario of each run's spec (sweep.scenario_of: every axis applied, Scenario.check), and
+    once per configuration its fit to the system (execution.fit_or_refuse) and the master's
+    set-up (Execution._instantiate: algorithm, coupling, stepper, controller; the
+    controller's initial state), and the sample period of robocosim's controller FMU
+    against every step. A mistake that would fail every run of a configuration is refused
+    by name, not left to be a grid of failed rows (exit 1). What only an FMU can say (a
+    value it rejects when it is initialised) stays a run's row."""
+    check_specs_start(plan.specs(), scenario)
+
+
+def check_specs_start(specs, scenario) -> None:
+    """check_runs_start for the runs `specs` (a sweep's or a robustness study's) of
+    `scenario`; ScenarioError naming the configuration and what its runs would fail on."""
+    from ..execution import Execution, fit_or_refuse
+    from ..system import read_system
+    from .sweep import MONOLITHIC, _label, config_of, scenario_of
+
+    system = read_system(scenario.system)
+    fmu_periods: dict[str, dict] = {}
+    for spec in specs:
+        if (spec["algorithm"], spec["coupling"]) == MONOLITHIC or spec["repeat"]:
+            continue  # the reference runs no FMU; a repeat is the same run
+        what = (f"the runs of {_label(config_of(spec))} at step {spec['step_size']:g} s would "
+                "all fail before their first step")
+        key = json.dumps([spec[k] for k in ("algorithm", "coupling", "controller", "params")])
+        try:
+            sc = scenario_of(spec)
+            if key not in fmu_periods:
+                fit = fit_or_refuse(sc, system)
+                execution = Execution(sc, [], fit=fit)
+                try:
+                    execution._instantiate()
+                    execution._check_initial_state()
+                finally:
+                    execution._free()
+                fmu_periods[key] = _controller_fmu_periods(fit)
+        except ScenarioError as err:
+            raise ScenarioError(f"{what}: {err}") from None
+        for name, period in fmu_periods[key].items():
+            _check_fmu_period(name, period, spec["step_size"])
+
+
+def _controller_fmu_periods(fit) -> dict[str, float]:
+    """instance -> `period` [s] of every robocosim controller FMU of a fitted system: the
+    run's start value, else the SSD's binding, else the FMU's own start."""
+    periods = {}
+    for name, md in fit.model_descriptions.items():
+        if (md.modelName, (md.description or "")[:len(CONTROLLER_FMU[1])]) != CONTROLLER_FMU:
+            continue
+        key = f"{name}.period"
+        given = fit.start_values.get(key, fit.binding_values.get(key))
+        if given is None:
+            given = next((v.start for v in md.modelVariables if v.name == "period"), None)
+        if given is not None:
+            periods[name] = float(given)
+    return periods
+
+
+def _check_fmu_period(name: str, period: float, h: float) -> None:
+    """The controller FMU samples at t0 + n period and fails a step that passes one: a step
+    must divide its period into a whole number of steps."""
+    from .sweep import period_fits
+
+    if not period_fits(h, period):
+        raise ScenarioError(
+            f"--step-sizes {h:g}: the controller FMU '{name}' samples every {period:g} s (its "
+            f"parameter {name}.period), which is no whole number of {h:g} s steps: every run "
+            f"at that step would stop at the first sample it passes; take steps that divide "
+            f"{period:g} s, or set the period: --param {name}.period=P (a whole multiple of "
+            "every step)")
 
 
 def check_input_derivatives(plan, scenario) -> None:

@@ -101,7 +101,13 @@ def plan_from_args(args):
     """The plan of the command line, every option checked (ScenarioError by name);
     (plan, notes for the user)."""
     from ..scenario import ALGORITHMS, COUPLINGS, load_scenario
-    from .checks import check_combinations, check_scheduler, check_times, check_workers
+    from .checks import (
+        check_combinations,
+        check_scheduler,
+        check_specs_start,
+        check_times,
+        check_workers,
+    )
     from .robustness import MAX_RUNS, RobustnessPlan, count_runs
     from .robustness_options import (
         CRITERION_METRICS,
@@ -159,6 +165,9 @@ def plan_from_args(args):
     if n > MAX_RUNS:
         raise ScenarioError(f"the study makes up to {n} runs, more than {MAX_RUNS}: fewer "
                             "steps, samples, grid points or a coarser --margin-tol")
+    # what each run checks before its first step, once per configuration: not a study of
+    # failed rows
+    check_specs_start([plan.spec(cfg, {}, "check") for cfg in plan.configs()], scenario)
     return plan, notes
 
 

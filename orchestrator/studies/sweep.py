@@ -181,7 +181,7 @@ def scenario_of(spec: dict):
     if spec["controller"] and spec["controller"] != sc.controller:
         sc.controller, sc.controller_parameters = spec["controller"], {}
     for name, value in json.loads(spec["params"]).items():
-        if name.startswith("controller."):
+        if name.startswith("controller.") and sc.controller:  # else: an FMU's, as --set does
             sc.controller_parameters[name.split(".", 1)[1]] = value
         else:
             sc.start_values[name] = value
