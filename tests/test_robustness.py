@@ -240,7 +240,7 @@ def test_a_sweeps_runs_csv_is_refused_and_a_torn_row_dropped(tmp_path, capsys, m
     assert main(["robustness", str(SIM2), "--step-sizes", "1e-4", "--vary", "arm.m2=0.5:1",
                  "--criterion", "max_task_error_mm<=20", "--output-dir", str(sweep)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "runs.csv: its header is not" in err
+    assert err.count("\n") == 1 and "holds a sweep (runs.csv), not a robustness" in err
 
     whole = ["k1", "d", "ok", "", "0.0001", "jacobi", "zoh", "task_space", "0.0001", "{}",
              "0", "margin"] + ["1"] * (len(COLUMNS) - 13) + ["w"]
