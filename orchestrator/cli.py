@@ -125,6 +125,10 @@ def _run(args) -> int:
         raise RobocosimError("--format npz with --reference: the reference is written as "
                              "reference.csv beside results.csv; use --format csv")
     scenario.check()  # a stop time or step that nothing gave is refused here, by name
+    if args.reference:  # a reference that cannot honour the scenario: refused before the run
+        from .studies.reference import check_reference
+
+        check_reference(scenario)
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate_as_exit) if main_thread else None
     try:

@@ -280,3 +280,36 @@ def test_the_controller_fmus_period_set_by_param_runs_at_a_longer_step(scheduler
     assert metrics["completed"] and metrics["steps"] == 50
     assert float(row["max_task_error_mm"]) == metrics["max_task_error_mm"]
     assert float(row["max_voltage_V"]) == metrics["max_voltage_V"]
+
+
+# -- 4. --reference on the closed-loop SSD with the Python controller in the FMU's place ------
+
+def test_the_reference_of_the_closed_loop_ssd_with_the_python_controller(fmus, tmp_path):
+    """The plant is the motor and the arm once the controller component is replaced: the
+    reference integrates it, and agrees with the co-simulation exactly as closely as it does
+    for sim2_task_space (the same plant, controller and samples)."""
+    from fmpy.util import read_csv
+
+    metrics, references = {}, {}
+    for name in ("sim2_task_space", "sim2_closed_loop_python"):
+        out = tmp_path / name
+        assert main(["run", str(SCENARIOS / f"{name}.toml"), "--stop-time", "0.2",
+                     "--reference", "--no-plots", "--output-dir", str(out)]) == 0
+        metrics[name] = json.loads((out / "metrics.json").read_text())
+        references[name] = read_csv(str(out / "reference.csv"))
+    ours, theirs = metrics["sim2_closed_loop_python"], metrics["sim2_task_space"]
+    assert 0 < ours["cosim_error_mm"] < 0.01  # 0.1 ms Jacobi: a few micrometres
+    assert ours["cosim_error_mm"] == pytest.approx(theirs["cosim_error_mm"], rel=1e-9)
+    a, b = references["sim2_closed_loop_python"], references["sim2_task_space"]
+    for column in ("time", "x", "y", "i1", "i2", "u1", "u2"):
+        assert a[column] == pytest.approx(b[column], rel=1e-12, abs=1e-12), column
+
+
+def test_the_reference_of_a_controller_fmu_is_refused_before_the_run(fmus, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["run", str(CLOSED), "--reference", "--no-plots", "--output-dir",
+                 str(out)]) == 2
+    line = _one_error_line(capsys)
+    assert ("reference: the monolithic model has no counterpart for component(s) "
+            "'controller' of " in line and "[controller] replaces = 'controller'" in line)
+    assert not out.exists()  # refused before the run (it was: after 2 s of it)

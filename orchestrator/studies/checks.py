@@ -96,13 +96,13 @@ def check_controller_periods(plan, scenario) -> list[str]:
         notes.append(f"left out of the grid: {shown}{more} (a controller period must be a "
                      "whole multiple of the step, at least one step)")
     if plan.reference:
-        from ..system import read_system
+        from .reference import plant_system
 
-        system = read_system(scenario.system)
+        system = plant_system(scenario)
         if set(system.components) not in ({"arm"}, {"arm", "motor"}):
-            raise ScenarioError(f"--reference: the monolithic reference models the shipped "
-                                f"plants (instances 'motor' and 'arm'), not "
-                                f"{', '.join(system.components)} of {scenario.system}")
+            from .reference import unmodelled
+
+            raise ScenarioError(f"--reference: {unmodelled(system)}")
         for c in system.connections:
             if c.transformed:
                 raise ScenarioError(f"--reference: connection {c.start} -> {c.end} of "

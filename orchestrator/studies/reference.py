@@ -67,21 +67,57 @@ def _plant_parameters(sc: Scenario, has_motor: bool):
     return ArmParameters(**arm_kw), motor, dist, start, inputs
 
 
+def plant_system(sc: Scenario):
+    """The system a run of `sc` steps: its SSD, with the component the Python controller
+    replaces (``[controller] replaces``) taken out, as the run takes it out
+    (python_controller.py)."""
+    system = read_system(sc.system)
+    if sc.controller_replaces:
+        from ..python_controller import python_controller_in_place
+
+        system = python_controller_in_place(system, sc.controller_replaces,
+                                            str(sc.path or "scenario"))
+    return system
+
+
+def unmodelled(system) -> str:
+    """Why the reference cannot model `system`'s components (not 'motor' and 'arm')."""
+    other = [c for c in system.components if c not in ("motor", "arm")]
+    hint = ("; a controller FMU: put robocosim's Python controller in its place with "
+            "[controller] replaces = 'controller'" if "controller" in other else "")
+    return (f"the monolithic model has no counterpart for component(s) "
+            f"{', '.join(repr(c) for c in other) or 'none'} of {system.path} (it models the "
+            f"instances 'motor' and 'arm'){hint}")
+
+
+def modelled_plant(sc: Scenario):
+    """The plant of `sc` (plant_system), refused by name where the monolithic model has no
+    counterpart: components other than 'motor' and 'arm', a transformed connection."""
+    system = plant_system(sc)
+    if set(system.components) not in ({"arm"}, {"arm", "motor"}):
+        raise ScenarioError(f"reference: {unmodelled(system)}")
+    for c in system.connections:  # the ODE joins the plant's signals as they are; unit
+        if c.transformed:  # conversions change no physics, a transformation does
+            raise ScenarioError(f"reference: connection {c.start} -> {c.end} is "
+                                f"transformed (x {c.factor:g} + {c.offset:g}); the "
+                                "monolithic reference has no counterpart")
+    return system
+
+
+def check_reference(sc: Scenario) -> None:
+    """Refuse, before a run, a `--reference` that could not honour `sc` exactly: the plant
+    (modelled_plant) and every start value the run will apply (cosim_plant)."""
+    system = modelled_plant(sc)
+    _plant_parameters(cosim_plant(sc), "motor" in system.components)
+
+
 class ReferenceLoop:
     """The closed loop as one ODE, advanced one controller period at a time (the
     controller samples the exact state, its commands held over the period); saved,
     restored and perturbed for the stability margin (studies/margin.py)."""
 
     def __init__(self, sc: Scenario):
-        system = read_system(sc.system)
-        if set(system.components) not in ({"arm"}, {"arm", "motor"}):
-            raise ScenarioError(f"reference: available for the shipped plants (instances "
-                                f"'motor' and 'arm'), not {', '.join(system.components)}")
-        for c in system.connections:  # the ODE below joins the plant's signals as they are;
-            if c.transformed:  # unit conversions change no physics, a transformation does
-                raise ScenarioError(f"reference: connection {c.start} -> {c.end} is "
-                                    f"transformed (x {c.factor:g} + {c.offset:g}); the "
-                                    "monolithic reference has no counterpart")
+        system = modelled_plant(sc)
         self.has_motor = has_motor = "motor" in system.components
         arm_p, motor_p, dist, start, inputs = _plant_parameters(sc, has_motor)
         qdd = make_accel_kernel(arm_p)
