@@ -5,6 +5,14 @@ y_d; joint error |q_d - q| the controller's joint reference q1_d, q2_d
 (q_hat_d of eq. 33); current error |i - i_d| its desired currents. A metric
 whose signals a run does not have is None.
 
+A controller FMU (robocosim's, fmus/controller_fmu.py) samples at the start of its step
+from t_k and its outputs show that sample after the step: in row k+1 of the recording
+(plain Jacobi and controller-first alike). Its signals (x_d ... i2_d, its commands) are
+compared like with like: row k+1's against the plant's row k, both at t_k; the last
+point, whose sample the FMU never made, is left out; metrics.json says so
+(``controller_signals``). With record_every > 1 the sample at t_k is not recorded: the
+rows are compared as recorded, and metrics.json says that instead.
+
 The recording is taken block by block (:class:`MetricsAccumulator`): all of
 it at once when it is in memory (the usual case), or results.csv read back in
 blocks when the run was too long to keep in memory.
@@ -149,23 +157,88 @@ def compute_metrics(result) -> dict:
         return _compute_metrics(result)
 
 
+#: robocosim's controller FMU, as its model description names it (fmus/controller_fmu.py)
+CONTROLLER_FMU = ("Controller", "The paper's discrete-time control laws")
+
+
+def controller_fmu_columns(result) -> tuple[str, list[str]] | None:
+    """(instance, the recorded system outputs it feeds) of robocosim's controller FMU in
+    the run, or None (a Python controller, or no such FMU)."""
+    from fmpy import read_model_description
+
+    from .system import read_system
+
+    sc = result.scenario
+    components = getattr(result, "components", None) or {}
+    for name, path in components.items():
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception:  # an unpacked .ssp's FMU is gone with its folder: not known
+            continue
+        if (md.modelName, (md.description or "")[:len(CONTROLLER_FMU[1])]) != CONTROLLER_FMU:
+            continue
+        try:
+            system = read_system(sc.system)
+        except Exception:
+            return None
+        fed = [c.end.connector for c in system.connections
+               if c.start.element == name and c.end.element is None]
+        return name, fed
+    return None
+
+
+def _aligned(blocks, lagged: list[str]):
+    """The blocks with each of the `lagged` columns taken from the next row: row k holds
+    the plant at t_k and the FMU's sample at t_k; the last row (no next) is left out."""
+    carry = None
+    for block in blocks:
+        if not len(block):
+            continue
+        joined = block if carry is None else np.concatenate([carry, block])
+        out = np.array(joined[:-1], copy=True)
+        for name in lagged:
+            out[name] = joined[name][1:]
+        carry = joined[-1:]
+        yield out
+
+
 def _compute_metrics(result) -> dict:
     r = result.results
+    fmu = controller_fmu_columns(result)
+    every = int(getattr(result.scenario, "record_every", 1) or 1)
     if r is not None:
+        names = r.dtype.names or ()
         t = r["time"] if _has(r, "time") else None
-        acc = MetricsAccumulator(r.dtype.names or (), float(t[0]) if t is not None else 0.0,
-                                 float(t[-1]) if t is not None else 0.0)
-        acc.add(r)
+        span = (float(t[0]), float(t[-1])) if t is not None else (0.0, 0.0)
+        blocks = lambda: [r]  # noqa: E731
     else:  # streamed to results.csv only: read it back in blocks
         path = result.results_file
         span = _csv_time_range(path)
         with open(path) as f:
             names = [n.strip().strip('"') for n in f.readline().strip().split(",")]
-        acc = MetricsAccumulator(names, *(span or (0.0, 0.0)))
-        if span is not None:
-            for block in _csv_blocks(path):
-                acc.add(block)
+        blocks = (lambda: _csv_blocks(path)) if span is not None else (lambda: [])
+        span = span or (0.0, 0.0)
+    acc = MetricsAccumulator(names, *span)
+    note = None
+    if fmu is not None:
+        instance, fed = fmu
+        lagged = [c for c in fed if c in names]
+        if every == 1 and lagged:
+            note = (f"controller FMU '{instance}': its sample at t_k (recorded in row k+1: "
+                    f"{', '.join(lagged)}) against the plant at t_k; the last point, whose "
+                    "sample the FMU never made, left out")
+        elif lagged:
+            note = (f"controller FMU '{instance}': as recorded, its sample at t_(k-1) against "
+                    f"the plant at t_k (record_every = {every}: its sample at t_k is not "
+                    "recorded)")
+            lagged = []
+    else:
+        lagged = []
+    for block in (_aligned(blocks(), lagged) if lagged else blocks()):
+        acc.add(block)
     m = acc.metrics()
+    if note is not None:
+        m["controller_signals"] = note
     m.update(completed=bool(result.completed), stop_reason=result.stop_reason,
              stop_time_reached_s=float(result.stop_time_reached), steps=int(result.steps),
              wall_time_s=float(result.wall_time),

@@ -313,3 +313,73 @@ def test_the_reference_of_a_controller_fmu_is_refused_before_the_run(fmus, tmp_p
     assert ("reference: the monolithic model has no counterpart for component(s) "
             "'controller' of " in line and "[controller] replaces = 'controller'" in line)
     assert not out.exists()  # refused before the run (it was: after 2 s of it)
+
+
+# -- 5. a controller FMU's metrics compare like with like ----------------------------------
+
+def _run_metrics(tmp_path, name, *more, stop="0.2"):
+    from fmpy.util import read_csv
+
+    out = tmp_path / name
+    assert main(["run", str(SCENARIOS / f"{name}.toml"), "--stop-time", stop, "--no-plots",
+                 "--output-dir", str(out), *more]) == 0
+    return json.loads((out / "metrics.json").read_text()), read_csv(str(out / "results.csv"))
+
+
+def _task_error_mm(r, x_d, y_d):
+    import numpy as np
+
+    return 1e3 * np.hypot(r["x"] - x_d, r["y"] - y_d)
+
+
+def test_a_controller_fmu_runs_task_error_is_the_arm_at_t_k_against_the_path_at_t_k(fmus,
+                                                                                    tmp_path):
+    """Plain Jacobi: the FMU's sample at t_k is in row k+1. The task error is computed here
+    from the arm's recorded position and the controller's nominal path (Circle, eq. 33's
+    X_d) at the same instants, never from the FMU's outputs."""
+    import numpy as np
+    from robocosim.models.trajectory import Circle
+
+    m, r = _run_metrics(tmp_path, "sim2_closed_loop")
+    path = Circle()  # the task_space law's path (the FMU's defaults: Simulation 2)
+    xd, yd = np.array([path(t)[0] for t in r["time"]]).T
+    e = _task_error_mm(r, xd, yd)[:-1]  # the last point: the FMU made no sample there
+    assert m["max_task_error_mm"] == pytest.approx(float(e.max()), rel=1e-9)
+    assert m["rms_task_error_mm"] == pytest.approx(float(np.sqrt(np.mean(e ** 2))), rel=1e-9)
+    as_recorded = _task_error_mm(r, r["x_d"], r["y_d"])  # row k's path is t_(k-1)'s
+    assert abs(float(np.sqrt(np.mean(as_recorded ** 2))) - m["rms_task_error_mm"]) > 1e-3
+    assert m["controller_signals"].startswith("controller FMU 'controller': its sample at "
+                                              "t_k (recorded in row k+1: ")
+
+
+def test_the_controller_fmu_first_has_the_python_controllers_metrics(fmus, tmp_path):
+    """Stepped first, the FMU drives the plant from t_k as the Python controller does (the
+    plant equal to the last bit): its metrics are sim2_task_space's, over the points the
+    FMU sampled, computed here from sim2_task_space's own recording."""
+    import numpy as np
+
+    m, _ = _run_metrics(tmp_path, "sim2_closed_loop_controller_first")
+    _, py = _run_metrics(tmp_path, "sim2_task_space")
+    py = py[:-1]
+    e = _task_error_mm(py, py["x_d"], py["y_d"])
+    late = py["time"] >= 0.05
+    current = np.hypot(py["i1"] - py["i1_d"], py["i2"] - py["i2_d"])[late]
+    assert m["max_task_error_mm"] == pytest.approx(float(e.max()), rel=1e-12)
+    assert m["rms_task_error_mm"] == pytest.approx(float(np.sqrt(np.mean(e ** 2))), rel=1e-12)
+    assert m["max_current_error_after_50ms_A"] == pytest.approx(float(current.max()),
+                                                                rel=1e-12)
+    assert m["max_voltage_V"] == pytest.approx(
+        float(np.maximum(abs(py["u1"]), abs(py["u2"])).max()), rel=1e-12)
+
+
+def test_a_controller_fmu_recorded_every_other_step_says_what_it_compares(fmus, tmp_path):
+    import numpy as np
+
+    m, r = _run_metrics(tmp_path, "sim2_closed_loop", "--record-every", "2", stop="0.05")
+    e = _task_error_mm(r, r["x_d"], r["y_d"])
+    assert m["max_task_error_mm"] == pytest.approx(float(e.max()), rel=1e-12)
+    assert "as recorded, its sample at t_(k-1) against the plant at t_k (record_every = 2" \
+        in m["controller_signals"]
+    assert "controller_signals" not in _run_metrics(tmp_path, "sim2_task_space",
+                                                    stop="0.01")[0]
+    assert np.isfinite(e).all()
