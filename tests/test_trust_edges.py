@@ -383,3 +383,42 @@ def test_a_controller_fmu_recorded_every_other_step_says_what_it_compares(fmus, 
     assert "controller_signals" not in _run_metrics(tmp_path, "sim2_task_space",
                                                     stop="0.01")[0]
     assert np.isfinite(e).all()
+
+
+# -- 6. SIGTERM on a sweep: robocosim's line only --------------------------------------------
+
+def test_sigterm_on_a_sweep_says_one_line_and_keeps_the_rows(fmus, tmp_path):
+    """The cluster closed under running tasks: its workers' "... ended with CancelledError"
+    warnings were printed before robocosim's line; now the line (beside the progress) is
+    all, the rows done are kept and the folder is left unlocked."""
+    import select
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "s"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "robocosim.orchestrator.cli", "sweep", str(SIM2),
+         "--step-sizes", "1e-4,1.1e-4,1.2e-4,1.3e-4,1.4e-4,1.5e-4", "--stop-time", "0.3",
+         "--no-margin", "--no-bisect", "--workers", "1", "--output-dir", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+    seen, end = b"", time.monotonic() + 120
+    while b"runs: 1 done" not in seen and time.monotonic() < end:
+        if select.select([proc.stderr], [], [], 0.2)[0]:
+            chunk = os.read(proc.stderr.fileno(), 4096)
+            if not chunk:
+                break
+            seen += chunk
+    assert b"runs: 1 done" in seen, seen[-500:]
+    proc.send_signal(signal.SIGTERM)  # a run is under way on the worker
+    _, rest = proc.communicate(timeout=60)
+    assert proc.returncode == 143
+    lines = [line.strip() for line in re.split(r"[\r\n]", (seen + rest).decode())]
+    said = [line for line in lines if line and not line.startswith("runs: ")]
+    assert said == [f"robocosim: sweep ended by SIGTERM; the rows done are in {out}/runs.csv: "
+                    "the same command resumes"], said
+    rows = (out / "runs.csv").read_text().splitlines()
+    assert 2 <= len(rows) <= 6  # the header and the runs done, none torn
+    assert not (out / LOCK_NAME).exists()

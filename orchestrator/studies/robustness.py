@@ -203,9 +203,11 @@ class Study:
         bar = Progress(len(new)) if self.progress else None
         self.table.expect(specs)
         client = self.client.get() if isinstance(self.client, LazyClient) else self.client
-        self.ran += len(execute(client, run_one, specs, self.table, bar))
-        if bar:
-            bar.close()
+        try:
+            self.ran += len(execute(client, run_one, specs, self.table, bar))
+        finally:  # stopped by a signal too: the bar's line closed before robocosim's
+            if bar:
+                bar.close()
 
     def row(self, spec: dict) -> dict:
         return self.table.rows[spec["run_key"]]

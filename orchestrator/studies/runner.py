@@ -64,7 +64,12 @@ def make_client(scheduler: str | None = None, workers: int | None = None,
     with dask.config.set({"distributed.worker.profile.enabled": False}):
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                processes=True, dashboard_address=None, memory_limit=0)
-    return Client(cluster), cluster
+    client = Client(cluster)
+    if not logging.getLogger("robocosim").isEnabledFor(logging.DEBUG):
+        from .quiet_workers import QuietWorkerLogs
+
+        client.register_plugin(QuietWorkerLogs())  # our own workers print on our stderr
+    return client, cluster
 
 
 def execute(client, task, specs, table, progress: Progress | None = None, judge=None):

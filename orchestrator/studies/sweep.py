@@ -477,10 +477,12 @@ def run_sweep(plan: SweepPlan, output_dir: Path, client, stable: Stability = Sta
         bar = Progress(len({s["run_key"] for s in specs} - set(table.rows))) if progress \
             else None
         t0 = time.perf_counter()
-        execute(client, run_one, specs, table, bar, stable)
+        try:
+            execute(client, run_one, specs, table, bar, stable)
+        finally:  # ended (or stopped by a signal): the bar's line closed before any other
+            if bar:
+                bar.close()
         grid_wall = time.perf_counter() - t0  # the engine's time for the grid alone
-        if bar:
-            bar.close()
         result = {"threshold_max_stable_step": max_stable_steps(plan, table, client, stable,
                                                                 bisect_tol, log),
                   "max_stable_step": margin_roots(plan, table, client, margin_tol, log),
