@@ -319,9 +319,12 @@ def _sweep_in(args, plan, out, stable, tol, lock) -> int:
 
 
 def _reproduce(args) -> int:
-    from .studies.reproduce import reproduce
+    from .run_folder import claim_study_folder
+    from .studies.reproduce import SCENARIO_DIR, load_cases, reproduce
 
-    return reproduce(Path(args.output_dir), args.scenarios)
+    load_cases(Path(args.scenarios or SCENARIO_DIR))  # a missing case: said before the lock
+    with claim_study_folder(Path(args.output_dir), "reproduction"):  # locked while it runs
+        return reproduce(Path(args.output_dir), args.scenarios)
 
 
 SWEEP_DESCRIPTION = """\

@@ -140,6 +140,17 @@ def test_a_robustness_study_into_a_sweep_folder_is_refused(fmus, tmp_path, capsy
     assert not (out / "runs.csv").exists()
 
 
+def test_a_reproduction_into_a_run_folder_is_refused(fmus, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert _run(out) == 0
+    capsys.readouterr()
+    assert main(["reproduce", "--output-dir", str(out)]) == 2
+    assert _one_error_line(capsys) == (f"robocosim: error: {out}: holds a run (results.csv), "
+                                       "not a reproduction's results; choose another "
+                                       "--output-dir")
+    assert not any(p.is_dir() for p in out.iterdir())  # no case was run into it
+
+
 def test_a_sweep_into_a_folder_a_sweep_is_writing_is_refused_as_busy(fmus, tmp_path, capsys):
     out = tmp_path / "s"
     out.mkdir()
@@ -422,3 +433,27 @@ def test_sigterm_on_a_sweep_says_one_line_and_keeps_the_rows(fmus, tmp_path):
     rows = (out / "runs.csv").read_text().splitlines()
     assert 2 <= len(rows) <= 6  # the header and the runs done, none torn
     assert not (out / LOCK_NAME).exists()
+
+
+def test_a_sweep_with_the_reference_of_the_closed_loop_ssd_and_the_python_controller(
+        scheduler, tmp_path, capsys):
+    """--reference was refused on sim2_closed_loop_python; its rows (co-simulation and
+    monolithic) are sim2_task_space's, the same plant and controller."""
+    import csv
+
+    rows = {}
+    for name in ("sim2_closed_loop_python", "sim2_task_space"):
+        out = tmp_path / name
+        assert main(["sweep", str(SCENARIOS / f"{name}.toml"), "--step-sizes", "1e-4",
+                     "--stop-time", "0.01", "--reference", "--no-margin", "--no-bisect",
+                     "--scheduler", scheduler, "--output-dir", str(out)]) == 0, \
+            capsys.readouterr().err
+        with (out / "runs.csv").open() as f:
+            rows[name] = {r["algorithm"]: r for r in csv.DictReader(f)}
+    ours, theirs = rows["sim2_closed_loop_python"], rows["sim2_task_space"]
+    assert set(ours) == {"jacobi", "monolithic"}
+    for alg in ours:
+        assert ours[alg]["status"] == "ok", ours[alg]["error"]
+        for metric in ("max_task_error_mm", "max_voltage_V", "max_current_A"):
+            assert float(ours[alg][metric]) == pytest.approx(float(theirs[alg][metric]),
+                                                             rel=1e-12), (alg, metric)
