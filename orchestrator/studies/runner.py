@@ -62,8 +62,11 @@ def make_client(scheduler: str | None = None, workers: int | None = None,
     # runs are CPU-bound and short: the workers' sampling profiler and memory monitor
     # only take CPU from them (on a 2-core machine, measurably)
     with dask.config.set({"distributed.worker.profile.enabled": False}):
+        # no dashboard; the scheduler's HTTP routes on a free port: the default 8787 taken
+        # by another cluster (a second sweep) is a "Port 8787 is already in use" warning
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None, memory_limit=0)
+                               processes=True, dashboard_address=None, memory_limit=0,
+                               scheduler_kwargs={"dashboard_address": ":0"})
     client = Client(cluster)
     if not logging.getLogger("robocosim").isEnabledFor(logging.DEBUG):
         from .quiet_workers import QuietWorkerLogs
