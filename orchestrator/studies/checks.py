@@ -327,27 +327,38 @@ def check_specs_start(specs, scenario) -> None:
     from .sweep import MONOLITHIC, _label, config_of, scenario_of
 
     system = read_system(scenario.system)
-    fmu_periods: dict[str, dict] = {}
+    checked, started, fmu_periods = set(), set(), {}
     for spec in specs:
         if (spec["algorithm"], spec["coupling"]) == MONOLITHIC or spec["repeat"]:
             continue  # the reference runs no FMU; a repeat is the same run
         what = (f"the runs of {_label(config_of(spec))} at step {spec['step_size']:g} s would "
                 "all fail before their first step")
-        key = json.dumps([spec[k] for k in ("algorithm", "coupling", "controller", "params")])
+        config = [spec[k] for k in ("algorithm", "coupling", "controller")]
+        params = json.loads(spec["params"])
+        # the scenario's own check depends on the times and the configuration; its fit on
+        # every value set too; the master's set-up on the controller's parameters alone
+        times = json.dumps([spec["step_size"], spec["controller_period"], *config])
+        fitted = json.dumps([*config, params], sort_keys=True)
+        setup = json.dumps([*config, {k: v for k, v in params.items()
+                                      if k.startswith("controller.")}], sort_keys=True)
         try:
-            sc = scenario_of(spec)
-            if key not in fmu_periods:
+            if times not in checked or fitted not in fmu_periods:
+                sc = scenario_of(spec)
+                checked.add(times)
+            if fitted not in fmu_periods:
                 fit = fit_or_refuse(sc, system)
-                execution = Execution(sc, [], fit=fit)
-                try:
-                    execution._instantiate()
-                    execution._check_initial_state()
-                finally:
-                    execution._free()
-                fmu_periods[key] = _controller_fmu_periods(fit)
+                if setup not in started:
+                    execution = Execution(sc, [], fit=fit)
+                    try:
+                        execution._instantiate()
+                        execution._check_initial_state()
+                    finally:
+                        execution._free()
+                    started.add(setup)
+                fmu_periods[fitted] = _controller_fmu_periods(fit)
         except ScenarioError as err:
             raise ScenarioError(f"{what}: {err}") from None
-        for name, period in fmu_periods[key].items():
+        for name, period in fmu_periods[fitted].items():
             _check_fmu_period(name, period, spec["step_size"])
 
 
