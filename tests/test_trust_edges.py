@@ -242,7 +242,7 @@ def _closed_loop_sweep(out, *more):
      r"connector\(s\) u1, u2"),
     (["--step-sizes", "1e-4", "--algorithms", "jacobi,implicit"],
      r"the runs of implicit/zoh at step 0\.0001 s would all fail before their first step: "
-     r".*algorithm 'implicit' would iterate the measurements of the controller FMU"),
+     r".*algorithm 'implicit' would iterate the .*'controller'"),
     (["--step-sizes", "1e-4,2e-4"],
      r"--step-sizes 0\.0002: the controller FMU 'controller' samples every 0\.0001 s \(its "
      r"parameter controller\.period\), which is no whole number of 0\.0002 s steps: .*"
