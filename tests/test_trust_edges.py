@@ -457,3 +457,26 @@ def test_a_sweep_with_the_reference_of_the_closed_loop_ssd_and_the_python_contro
         for metric in ("max_task_error_mm", "max_voltage_V", "max_current_A"):
             assert float(ours[alg][metric]) == pytest.approx(float(theirs[alg][metric]),
                                                              rel=1e-12), (alg, metric)
+
+
+def test_a_controller_fmu_runs_metrics_read_back_in_blocks_are_the_same(fmus, tmp_path,
+                                                                        monkeypatch):
+    """A run streamed to results.csv only has its metrics read back in blocks: the FMU's
+    sample in the next row is taken across a block's end too."""
+    from types import SimpleNamespace
+
+    from robocosim.orchestrator import metrics as metrics_module
+    from robocosim.orchestrator.scenario import load_scenario
+
+    m, r = _run_metrics(tmp_path, "sim2_closed_loop", stop="0.06")
+    monkeypatch.setattr(metrics_module, "CSV_BLOCK_ROWS", 7)  # 601 rows: 86 blocks
+    again = metrics_module.compute_metrics(SimpleNamespace(
+        results=None, results_file=tmp_path / "sim2_closed_loop" / "results.csv",
+        scenario=load_scenario(CLOSED), components=json.loads(
+            (tmp_path / "sim2_closed_loop" / "run.json").read_text())["fmus"],
+        completed=True, stop_reason="completed", stop_time_reached=0.06, steps=600,
+        wall_time=0.0))
+    for key in ("max_task_error_mm", "rms_task_error_mm", "max_current_error_after_50ms_A",
+                "max_joint_error_mrad", "max_voltage_V"):
+        assert again[key] == pytest.approx(m[key], rel=1e-12), key
+    assert again["controller_signals"] == m["controller_signals"]
