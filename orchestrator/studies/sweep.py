@@ -181,7 +181,7 @@ def scenario_of(spec: dict):
     if spec["controller"] and spec["controller"] != sc.controller:
         sc.controller, sc.controller_parameters = spec["controller"], {}
     for name, value in json.loads(spec["params"]).items():
-        if name.startswith("controller."):
+        if name.startswith("controller.") and sc.controller:  # else: an FMU's, as --set does
             sc.controller_parameters[name.split(".", 1)[1]] = value
         else:
             sc.start_values[name] = value
@@ -393,9 +393,10 @@ def bracket(rows: list[dict], stable: Stability):
 
 
 def prepare(plan: SweepPlan, output_dir: Path, bisect_tol: float | None = 0.1,
-            margin_tol: float = 0.02) -> list[str]:
+            margin_tol: float = 0.02, lock=None) -> list[str]:
     """Everything a sweep checks before it starts: the plan against its scenario, the
-    tolerances, the margin's settings (resolved when "auto"), and the output folder with
+    tolerances, the margin's settings (resolved when "auto"), and the output folder (busy,
+    or holding another kind of result: refused; unless this process holds its `lock`) with
     its runs.csv (torn rows dropped, a foreign header refused). Returns notes for the user."""
     from ..scenario import load_scenario
     from .checks import check_margin_tol
@@ -406,8 +407,10 @@ def prepare(plan: SweepPlan, output_dir: Path, bisect_tol: float | None = 0.1,
     notes = check_plan(plan, scenario)
     _resolve_margin(plan, scenario)
     out = Path(output_dir)
-    if out.exists() and not out.is_dir():
-        raise ScenarioError(f"--output-dir {out}: is a file, not a folder")
+    if lock is None:
+        from ..run_folder import check_study_folder
+
+        check_study_folder(out, "sweep")
     out.mkdir(parents=True, exist_ok=True)
     RunTable(out / "runs.csv").close()
     return notes
@@ -458,14 +461,15 @@ def plan_rows(plan: SweepPlan, rows) -> list[dict]:
 
 def run_sweep(plan: SweepPlan, output_dir: Path, client, stable: Stability = Stability(),
               bisect_tol: float | None = 0.1, progress: bool = True, log=print,
-              margin_tol: float = 0.02) -> dict:
+              margin_tol: float = 0.02, lock=None) -> dict:
     """The grid, then the margin's roots and the threshold bisection; returns per
     configuration the maximum stable step from the margin (``max_stable_step``: the
     bracket dicts of margin_roots) and the thresholds' bracket
     (``threshold_max_stable_step``), and how many of this plan's runs there are and how
-    many failed (``runs``, ``failed``)."""
+    many failed (``runs``, ``failed``). `lock`: the folder's lock, when the caller holds it
+    (run_folder.claim_study_folder)."""
     plan.inputs = None  # digest the inputs as they are now, not as a previous sweep saw them
-    prepare(plan, output_dir, bisect_tol, margin_tol)
+    prepare(plan, output_dir, bisect_tol, margin_tol, lock)
     out = Path(output_dir)
     table = RunTable(out / "runs.csv")
     specs = plan.specs()
@@ -473,10 +477,12 @@ def run_sweep(plan: SweepPlan, output_dir: Path, client, stable: Stability = Sta
         bar = Progress(len({s["run_key"] for s in specs} - set(table.rows))) if progress \
             else None
         t0 = time.perf_counter()
-        execute(client, run_one, specs, table, bar, stable)
+        try:
+            execute(client, run_one, specs, table, bar, stable)
+        finally:  # ended (or stopped by a signal): the bar's line closed before any other
+            if bar:
+                bar.close()
         grid_wall = time.perf_counter() - t0  # the engine's time for the grid alone
-        if bar:
-            bar.close()
         result = {"threshold_max_stable_step": max_stable_steps(plan, table, client, stable,
                                                                 bisect_tol, log),
                   "max_stable_step": margin_roots(plan, table, client, margin_tol, log),
