@@ -336,13 +336,8 @@ def stable(scenario: str, h: float, stop: float) -> tuple[bool, dict]:
     result = run_scenario(sc, logging_on=False)
     if result.interrupted:  # Ctrl-C / SIGTERM stop the run; stop the bisection too
         raise SystemExit(128 + int(result.interrupted))
-    if not sc.controller and len(result.results) > 1:
-        # the FMU's outputs in row k + 1 are its sample at t_k: judge each sample against
-        # the measurements it was computed from, as the Python controller's rows are
-        r = result.results.copy()
-        for name in CONTROLLER_OUTPUTS:
-            r[name][:-1] = r[name][1:]
-        result.results = r[:-1]
+    # compute_metrics judges a controller FMU's sample at t_k (row k + 1) against the
+    # measurements it was computed from, as the Python controller's rows (metrics.py)
     metrics = compute_metrics(result)
     row = {"status": "ok" if result.completed else "failed", **metrics}
     return Stability()(row), metrics
