@@ -61,13 +61,11 @@ def _build(args) -> int:
 def _claim_output_dir(args, scenario):
     """(folder, its lock): --output-dir (refused if it holds a run, unless --overwrite), or
     out/<name>, out/<name>-2, ...: a default never overwrites an earlier run."""
-    from .run_folder import claim_default_folder, claim_folder
+    from .run_folder import claim_default_folder, claim_folder, output_folder
 
     if args.output_dir is not None:
-        if not str(args.output_dir).strip() or str(args.output_dir) == ".":
-            raise RobocosimError(f"--output-dir {str(args.output_dir)!r}: give a folder for "
-                                 "the run's files (not the current one)")
-        return Path(args.output_dir), claim_folder(Path(args.output_dir), args.overwrite)
+        out = output_folder(args.output_dir)
+        return out, claim_folder(out, args.overwrite)
     return claim_default_folder(Path("out") / scenario.name)
 
 
@@ -289,10 +287,9 @@ def _sweep(args) -> int:
                                                       "--controller-periods")
                                          if args.controller_periods is not None else []),
                      reference=args.reference, margin=margin)
-    if not args.output_dir.strip():
-        raise ScenarioError(f"--output-dir {args.output_dir!r}: give a folder (not the "
-                            "current one)")
-    out = Path(args.output_dir)
+    from .run_folder import output_folder
+
+    out = output_folder(args.output_dir)
     for note in prepare(plan, out, tol, args.margin_tol):
         print(f"robocosim: note: {note}", file=sys.stderr)
     from .run_folder import claim_study_folder

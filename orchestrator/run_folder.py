@@ -34,6 +34,25 @@ KIND_MARKERS = (("run", RUN_MARKERS), ("sweep", ("max_stable_step.json",)),
                 ("reproduction", ("reproduction.json",)))
 
 
+def output_folder(text) -> Path:
+    """--output-dir as given, or refused: empty, the current folder, the filesystem's root
+    or the home folder (a command's files would land loose among others, and --overwrite
+    would remove files of those names there)."""
+    given = str(text)
+    path = Path(given)
+    try:
+        where = path.expanduser().resolve()
+    except (OSError, RuntimeError):
+        where = None
+    special = {Path.cwd().resolve(): "the current one", Path(where.anchor if where else "/"):
+               "the filesystem's root", Path.home().resolve(): "the home folder"}
+    if not given.strip() or where in special:
+        what = special.get(where, "an empty name")
+        raise RobocosimError(f"--output-dir {given!r}: give a folder of its own for the "
+                             f"files (not {what})")
+    return path
+
+
 class FolderBusy(RobocosimError):
     """Another robocosim command is writing into the folder."""
 

@@ -53,7 +53,10 @@ def test_a_byte_order_mark_is_read_as_utf8(fmus, tmp_path):
 
 @pytest.mark.parametrize("args, words", [
     (["--set", "arm.m2=1", "--set", "arm.m2=2"], "--set arm.m2: given twice ('1' and '2')"),
-    (["--output-dir", ""], "--output-dir '.': give a folder for the run's files"),
+    (["--output-dir", ""], "--output-dir '.': give a folder of its own for the files (not "
+                            "the current one)"),
+    (["--output-dir", "/"], "--output-dir '/': give a folder of its own for the files (not "
+                            "the filesystem's root)"),
     (["--step-size", "1_0e-5"], "argument --step-size: invalid number: '1_0e-5'"),
     (["--set", "controller.beta=1_00"], "parameter beta = '1_00': expected a finite number"),
 ])

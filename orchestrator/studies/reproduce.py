@@ -212,7 +212,9 @@ def load_cases(scenario_dir: Path) -> dict:
 
 
 def reproduce(output_dir, scenario_dir: Path | None = None, log=print) -> int:
-    out = Path(output_dir)
+    from ..run_folder import output_folder
+
+    out = output_folder(output_dir)
     scenario_dir = Path(scenario_dir or SCENARIO_DIR)
     scenarios = load_cases(scenario_dir)
     if out.exists() and not out.is_dir():

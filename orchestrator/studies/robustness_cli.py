@@ -226,10 +226,9 @@ def prepare_output(out: Path):
 
 def command(args) -> int:
     plan, notes = plan_from_args(args)
-    if not str(args.output_dir).strip():
-        raise ScenarioError(f"--output-dir {str(args.output_dir)!r}: give a folder (not the "
-                            "current one)")
-    out = Path(args.output_dir)
+    from ..run_folder import output_folder
+
+    out = output_folder(args.output_dir)
     with prepare_output(out):
         return _study_in(args, plan, notes, out)
 
