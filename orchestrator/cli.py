@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
 import textwrap
 from pathlib import Path
@@ -100,6 +101,7 @@ def _run(args) -> int:
 
     scenario = _load(args.scenario)
     original_step = scenario.step_size
+    _check_typed_times(args, scenario)
     changes = {"stop_time": args.stop_time, "step_size": args.step_size,
                "algorithm": args.algorithm}
     for key, value in changes.items():
@@ -129,6 +131,7 @@ def _run(args) -> int:
         raise RobocosimError("--format npz with --reference: the reference is written as "
                              "reference.csv beside results.csv; use --format csv")
     scenario.check()  # a stop time or step that nothing gave is refused here, by name
+    _check_whole_steps(scenario)
     if args.reference:  # a reference that cannot honour the scenario: refused before the run
         from .studies.reference import check_reference
 
@@ -148,6 +151,39 @@ def _run(args) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def _check_typed_times(args, scenario) -> None:
+    """The times typed on the command line, refused by their option (not blamed on the
+    scenario file, which says something else)."""
+    import math
+
+    for option, value in (("--step-size", args.step_size),
+                          ("--controller-period", args.controller_period)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise RobocosimError(f"{option} {value:g}: must be a finite number > 0 [s]")
+    if args.stop_time is not None:
+        if not math.isfinite(args.stop_time):
+            raise RobocosimError(f"--stop-time {args.stop_time:g}: not a finite time [s]")
+        if args.stop_time <= scenario.start_time:
+            raise RobocosimError(f"--stop-time {args.stop_time:g}: must be after the start "
+                                 f"time, {scenario.start_time:g} s")
+
+
+def _check_whole_steps(scenario) -> None:
+    """A run ends at its stop time exactly: one that is no whole number of steps from the
+    start is refused, with the two nearest that are (a study's runs may end at the last
+    whole step instead, and record where)."""
+    import math
+
+    t0, t1, h = scenario.start_time, scenario.stop_time, scenario.step_size
+    n = (t1 - t0) / h
+    if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        below, above = t0 + math.floor(n) * h, t0 + math.ceil(n) * h
+        raise ScenarioError(
+            f"{scenario.path or 'the run'}: stop time {t1:g} s is not a whole number of "
+            f"{h:g} s steps from {t0:g} s ({n:.6g} steps): give {below:.10g} s or "
+            f"{above:.10g} s (--stop-time), or a step that divides the run")
+
+
 def _run_in(args, scenario, out: Path) -> int:
     from .execution import run_scenario
     from .observers import ProgressBar, RunFilesWriter, TimeSeriesRecorder
@@ -161,8 +197,19 @@ def _run_in(args, scenario, out: Path) -> int:
     observers = [recorder, writer]
     if args.progress or (args.progress is None and sys.stderr.isatty()):
         observers.append(ProgressBar())
-    result = run_scenario(scenario, observers, logging_on=not args.no_fmu_logging,
-                          stepper=args.stepper)
+    try:
+        result = run_scenario(scenario, observers, logging_on=not args.no_fmu_logging,
+                              stepper=args.stepper)
+    except KeyboardInterrupt:  # a second Ctrl-C: out at once, but run.json says so
+        if writer.metadata is not None:
+            from .jsonio import write_json
+
+            write_json(out / "run.json", {
+                **writer.metadata, "completed": False,
+                "stop_reason": "interrupted by a second Ctrl-C: the run's end and its "
+                               "metrics were not recorded; results.csv holds the rows "
+                               "written until then"})
+        raise
     if writer.failure is not None:  # a full disk: the run's files could not be written
         print(f"robocosim: run stopped: {result.stop_reason if not result.completed else ''}"
               f"{'; ' if not result.completed else ''}{writer.failure}; the rows written so "
@@ -433,6 +480,41 @@ def refuse_repeated_options(parser: argparse.ArgumentParser) -> None:
             action.__class__ = _ONCE
 
 
+def _value_options(parser: argparse.ArgumentParser) -> set[str]:
+    """The option strings, of `parser` and its subcommands, that take a value."""
+    out = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                out |= _value_options(sub)
+        elif action.option_strings and action.nargs in (None, "?") and action.type is not None \
+                or action.option_strings and isinstance(action, (argparse._StoreAction,
+                                                                  argparse._AppendAction)):
+            out.update(action.option_strings)
+    return out
+
+
+#: a negative number as an option's value: argparse takes "-1e-4" for an option (its own
+#: test for negative numbers knows no exponent) and says "expected one argument"
+_NEGATIVE = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+def join_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """`--step-size -1e-4` as `--step-size=-1e-4`, so that the value is read (and refused
+    by the option's own check, naming it) instead of taken for an unknown option."""
+    takes = _value_options(parser)
+    out, i = [], 0
+    while i < len(argv):
+        token = argv[i]
+        if token in takes and i + 1 < len(argv) and _NEGATIVE.match(argv[i + 1]):
+            out.append(f"{token}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(token)
+        i += 1
+    return out
+
+
 def make_parser() -> argparse.ArgumentParser:
     raw = argparse.RawDescriptionHelpFormatter
     p = OneLineParser(prog="robocosim", formatter_class=raw, epilog=EXIT_CODES,
@@ -637,7 +719,8 @@ def main(argv=None) -> int:
     if not faulthandler.is_enabled():  # an FMU that crashes the process: say where
         faulthandler.enable()
     parser = make_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(join_negative_values(parser, argv))
     level = "DEBUG" if args.verbose else (args.log_level or "WARNING")
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:

@@ -461,3 +461,18 @@ def test_a_results_file_that_fills_up_stops_the_run_with_whole_rows(fmus, tmp_pa
     run = json.loads((out / "run.json").read_text())
     assert metrics["completed"] is False and run["completed"] is False
     assert "results.csv: File too large" in metrics["stop_reason"] == run["stop_reason"]
+
+
+def test_two_ctrl_c_leave_no_run_json_saying_running(fmus, tmp_path):
+    """Two Ctrl-C at once (the second raises at once, wherever the run is): exit 130 and
+    run.json says the run did not complete (before: 'running' was left in it)."""
+    out = tmp_path / "run"
+    proc, _ = _start_run(tmp_path, out, "--stepper", "python")
+    _wait_for_progress(proc, min_t=0.05)
+    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    run = json.loads((out / "run.json").read_text())
+    assert run["completed"] is False and run["stop_reason"] != "running", run["stop_reason"]
+    assert "Ctrl-C" in run["stop_reason"]

@@ -87,3 +87,23 @@ def test_a_number_that_underflows_is_refused_not_read_as_zero(fmus, tmp_path, ca
         code = done.code
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and says in err, err
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--step-size", "-1e-4"], "--step-size -0.0001: must be a finite number > 0 [s]"),
+    (["--stop-time", "-1"], "--stop-time -1: must be after the start time, 0 s"),
+    (["--controller-period", "-2e-4"], "--controller-period -0.0002: must be a finite"),
+    (["--stop-time", "0.1", "--step-size", "1.5e-4"],
+     "stop time 0.1 s is not a whole number of 0.00015 s steps from 0 s (666.667 steps): "
+     "give 0.0999 s or 0.10005 s"),
+])
+def test_times_typed_on_the_command_line_are_refused_by_their_option(fmus, tmp_path, capsys,
+                                                                     args, says):
+    """A negative value after an option is read as its value (argparse took '-1e-4' for an
+    option: 'expected one argument'), and refused naming the option, not the scenario
+    file; a stop time that is no whole number of steps is refused (before: the run ended
+    at 0.0999 s with a warning)."""
+    code = main(["run", str(SCENARIOS / "sim2_task_space.toml"), "--no-plots",
+                 "--output-dir", str(tmp_path / "o"), *args])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and says in err, err
