@@ -176,6 +176,8 @@ def _check_whole_steps(scenario) -> None:
 
     t0, t1, h = scenario.start_time, scenario.stop_time, scenario.step_size
     n = (t1 - t0) / h
+    if n < 1:  # no step at all: the run's own check says so, naming the step
+        return
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
         below, above = t0 + math.floor(n) * h, t0 + math.ceil(n) * h
         raise ScenarioError(

@@ -83,7 +83,7 @@ def _declared_version(path: Path) -> str:
 #: it fits the system and again when it loads it. Keyed by content, never by name or time,
 #: so an FMU edited or rebuilt in between is checked afresh (the model descriptions are
 #: read, never changed, by robocosim).
-_CHECKED: dict[str, object] = {}
+_CHECKED: dict[tuple, object] = {}
 
 
 def check_fmu(path) -> object:
@@ -91,14 +91,16 @@ def check_fmu(path) -> object:
     from .provenance import file_digest
 
     path = Path(path)
-    digest = file_digest(path) if path.is_file() else None
-    if digest is not None and digest in _CHECKED:
-        return _CHECKED[digest]
+    # the answer depends on the bytes and on the limits they are checked against
+    key = (file_digest(path), MAX_ARCHIVE_BYTES, MAX_MODEL_DESCRIPTION_BYTES) \
+        if path.is_file() else None
+    if key is not None and key in _CHECKED:
+        return _CHECKED[key]
     md = _check_fmu(path)
-    if digest is not None:
+    if key is not None:
         if len(_CHECKED) >= 64:
             _CHECKED.clear()
-        _CHECKED[digest] = md
+        _CHECKED[key] = md
     return md
 
 

@@ -255,7 +255,7 @@ def test_controller_fault_or_ctrl_c_keeps_everything_recorded(fmus, tmp_path, mo
 @pytest.mark.parametrize("argv, message", [
     (["run", "nowhere.toml"], "nowhere.toml: scenario file not found"),
     (["run", str(SCENARIOS / "sim2_task_space.toml"), "--step-size", "-1"],
-     "step_size = -1.0 must be > 0"),
+     "--step-size -1: must be a finite number > 0"),
     (["run", str(SCENARIOS / "sim2_task_space.toml"), "--stop-time", "0.01",
       "--set", "controller.betta=3"], "controller 'task_space' has no parameter\\(s\\) betta"),
     (["info", "missing.fmu"], "missing.fmu: FMU file not found"),

@@ -310,11 +310,11 @@ def test_dumps_strict_writes_null_for_non_finite_numbers():
 # -- mistakes on the run path: one line, exit 2 ------------------------------------------------
 
 @pytest.mark.parametrize("extra, message", [
-    (["--stop-time", "inf"], "stop_time = inf must be a finite number"),
-    (["--stop-time", "nan"], "stop_time = nan must be a finite number"),
-    (["--step-size", "nan"], "step_size = nan must be a finite number"),
-    (["--controller-period", "inf"], "controller_period = inf must be a finite number"),
-    (["--controller-period", "0"], "controller_period = 0.0 must be > 0"),  # not "the step"
+    (["--stop-time", "inf"], "--stop-time inf: not a finite time"),
+    (["--stop-time", "nan"], "--stop-time nan: not a finite time"),
+    (["--step-size", "nan"], "--step-size nan: must be a finite number > 0"),
+    (["--controller-period", "inf"], "--controller-period inf: must be a finite number > 0"),
+    (["--controller-period", "0"], "--controller-period 0: must be a finite number > 0"),
     (["--set", "controller.elbow=sideways"],
      "--set controller.elbow=sideways: controller 'task_space' parameter elbow = 'sideways': "
      "expected one of 'up', 'down'"),
