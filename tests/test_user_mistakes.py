@@ -107,3 +107,16 @@ def test_times_typed_on_the_command_line_are_refused_by_their_option(fmus, tmp_p
                  "--output-dir", str(tmp_path / "o"), *args])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and says in err, err
+
+
+@pytest.mark.parametrize("steps, says", [
+    ("1e-4,", "an empty item between commas"),
+    ("1e-4,2e-4,0.0001", "the value 0.0001 is given twice (1e-4 and 0.0001)"),
+])
+def test_a_slip_in_a_list_of_steps_is_refused(fmus, tmp_path, capsys, steps, says):
+    """`--step-sizes 1e-4,` and a value given twice: refused (before: read silently as the
+    steps it could make out)."""
+    code = main(["sweep", str(SCENARIOS / "sim2_task_space.toml"), "--step-sizes", steps,
+                 "--stop-time", "0.01", "--output-dir", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and says in err, err

@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import ScenarioError
-from ..typed_text import is_decimal
+from ..typed_text import decimal_value, is_decimal
 from .checks import check_bisect_tol, check_plan, positive_finite, runnable
 from .margin import MarginSettings
 from .runner import Progress, execute, make_client
@@ -786,18 +786,27 @@ def parse_param_axis(items: list[str]) -> dict[str, list]:
 
 
 def parse_floats(text: str, what: str) -> list[float]:
-    """Comma-separated numbers, each finite and > 0; sorted, each once."""
-    try:
-        values = [float(v) if is_decimal(v) else float("x") for v in text.split(",")
-                  if v.strip()]
-    except ValueError:
-        raise ScenarioError(f"{what} {text!r}: expected numbers separated by commas") from None
-    if not values:
+    """Comma-separated numbers, each finite and > 0, each once; sorted. An empty item
+    (`1e-4,`) or a value given twice is refused: it reads as a slip of the hand."""
+    items = [v.strip() for v in text.split(",")]
+    if not any(items):
         raise ScenarioError(f"{what} {text!r}: no value given")
+    if not all(items):
+        raise ScenarioError(f"{what} {text!r}: an empty item between commas")
+    try:
+        values = [decimal_value(v) if is_decimal(v) else float("x") for v in items]
+    except ValueError as err:
+        detail = str(err) if "too small" in str(err) else "expected numbers separated by commas"
+        raise ScenarioError(f"{what} {text!r}: {detail}") from None
     bad = [v for v in values if not (math.isfinite(v) and v > 0)]
     if bad:
         raise ScenarioError(f"{what} {text!r}: {bad[0]} is not a finite number > 0")
-    return sorted(set(values))
+    again = next((j for j, v in enumerate(values) if values.index(v) != j), None)
+    if again is not None:
+        first = items[values.index(values[again])]
+        raise ScenarioError(f"{what} {text!r}: the value {values[again]:g} is given twice "
+                            f"({first} and {items[again]})")
+    return sorted(values)
 
 
 __all__ = ["COLUMNS", "MARGIN", "RunTable", "Stability", "SweepPlan", "make_client", "run_one",
