@@ -552,7 +552,9 @@ def make_parser() -> argparse.ArgumentParser:
                 "stop_time, and write results.csv (as the run goes), metrics.json, run.json "
                 "and plots into the output folder, which the run locks while it runs. "
                 "Ctrl-C or SIGTERM stops the run between two steps and keeps its results.")
-    r.add_argument("scenario", type=Path, help="the scenario file (.toml)")
+    r.add_argument("scenario", type=Path,
+                   help="the scenario file (.toml), or an SSP system (.ssd, .ssp or a folder "
+                        "holding SystemStructure.ssd) run open loop on its own")
     r.add_argument("--stop-time", type=option_float,
                    help="end of the run [s] (default: the scenario's)")
     r.add_argument("--step-size", type=option_float, help="communication step [s]")
@@ -614,7 +616,7 @@ def make_parser() -> argparse.ArgumentParser:
                          "finite, > 0 and not longer than the run; the controller samples "
                          "at every step unless --controller-periods is given")
     sw.add_argument("--algorithms", default="jacobi",
-                    help="comma-separated: jacobi, gauss-seidel (default jacobi)")
+                    help=f"comma-separated, of: {', '.join(ALGORITHMS)} (default jacobi)")
     sw.add_argument("--controller-periods",
                     help="controller sampling periods [s], comma-separated: an axis beside "
                          "the step (the controller samples every m-th step; a pair whose "
