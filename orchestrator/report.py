@@ -62,9 +62,12 @@ def write_report(folder: Path, scenario: Path | None = None) -> Path:
                              "folder of run, sweep, robustness or reproduce)")
     if scenario is not None and not Path(scenario).is_file():
         raise RobocosimError(f"--scenario {scenario}: file not found")
+    if scenario is not None and Path(scenario).suffix.lower() != ".toml":
+        raise RobocosimError(f"--scenario {scenario}: not a scenario (.toml)")
     if not any(p.is_file() for p in folder.iterdir()):
-        raise RobocosimError(f"{folder}: an empty folder (robocosim report takes an output "
-                             "folder of run, sweep, robustness or reproduce)")
+        what = "an empty folder" if not any(folder.iterdir()) else "no files in it"
+        raise RobocosimError(f"{folder}: {what} (robocosim report takes an output folder "
+                             "of run, sweep, robustness or reproduce)")
     parts = [f"<h1>{esc(kind_of(folder))}: {esc(folder.resolve().name)}</h1>",
              f"<p class='note'>{esc(folder.resolve())}; report written "
              f"{esc(datetime.datetime.now(datetime.UTC).strftime('%Y-%m-%d %H:%M UTC'))} by "
