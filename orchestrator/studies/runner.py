@@ -19,12 +19,16 @@ class Progress:
     def update(self, row: dict):
         self.done += 1
         self.failed += row["status"] != "ok"
-        self.stream.write(f"\rruns: {self.done} done, {self.failed} failed, "
-                          f"{self.total - self.done} remaining   ")
+        failed = f" ({self.failed} failed)" if self.failed else ""
+        self.stream.write(f"\rruns: {self.done} of {self.total} finished{failed}   ")
         self.stream.flush()
 
     def close(self):
         self.stream.write("\n")
+        if self.failed:  # a failed run is a row, not an error: said once, at the end
+            self.stream.write(f"robocosim: {self.failed} of {self.done} runs failed; their "
+                              "rows in runs.csv say why (status, error)\n")
+        self.stream.flush()
 
 
 def make_client(scheduler: str | None = None, workers: int | None = None,
