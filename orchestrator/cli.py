@@ -151,6 +151,20 @@ def _run(args) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def _earlier_run_remover(folder: Path):
+    """--overwrite: an observer that removes the earlier run's files when the new run has
+    passed every check and is about to step (a refused run leaves them); it sees no step
+    (Observer's step_complete: no call at all)."""
+    from .observers import Observer
+    from .run_folder import remove_earlier_run
+
+    class EarlierRunRemover(Observer):
+        def simulation_initialized(self, execution, n_steps):
+            remove_earlier_run(folder)
+
+    return EarlierRunRemover()
+
+
 def _check_typed_times(args, scenario) -> None:
     """The times typed on the command line, refused by their option (not blamed on the
     scenario file, which says something else)."""
@@ -197,6 +211,8 @@ def _run_in(args, scenario, out: Path) -> int:
                                   keep=True if (args.reference or npz) else None)
     writer = RunFilesWriter(out, plots=not args.no_plots, result_format=args.format)
     observers = [recorder, writer]
+    if args.overwrite:  # first: the earlier run's files go once this one is set up
+        observers.insert(0, _earlier_run_remover(out))
     if args.progress or (args.progress is None and sys.stderr.isatty()):
         observers.append(ProgressBar())
     try:

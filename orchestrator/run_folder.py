@@ -201,9 +201,16 @@ def earlier_run(folder: Path) -> str | None:
     return next((m for m in RUN_MARKERS if (Path(folder) / m).exists()), None)
 
 
+def remove_earlier_run(folder: Path) -> None:
+    """The files of the earlier run in `folder` (--overwrite), removed when the new run
+    starts its first step: a mistake refused before that leaves the earlier run whole."""
+    for name in RUN_FILES:
+        (Path(folder) / name).unlink(missing_ok=True)
+
+
 def claim_folder(folder: Path, overwrite: bool = False) -> FolderLock:
     """Make `folder`, lock it and refuse it if it holds an earlier run (unless `overwrite`:
-    then that run's files are removed)."""
+    then :func:`remove_earlier_run` is the caller's, once the new run is set up)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     lock = FolderLock(folder).acquire()
@@ -218,8 +225,6 @@ def claim_folder(folder: Path, overwrite: bool = False) -> FolderLock:
             lock.release()
             raise RobocosimError(f"{folder}: holds an earlier run ({marker}); pass --overwrite "
                                  "to replace it, or choose another --output-dir")
-        for name in RUN_FILES:
-            (folder / name).unlink(missing_ok=True)
     return lock
 
 

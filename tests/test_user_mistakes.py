@@ -120,3 +120,20 @@ def test_a_slip_in_a_list_of_steps_is_refused(fmus, tmp_path, capsys, steps, say
                  "--stop-time", "0.01", "--output-dir", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and says in err, err
+
+
+@pytest.mark.parametrize("mistake", [["--set", "arm.nope=1"], ["--set", "arm.l1=-1"],
+                                     ["--set", "u1=5"]])
+def test_overwrite_keeps_the_earlier_run_when_the_new_one_is_refused(fmus, tmp_path, capsys,
+                                                                      mistake):
+    """--overwrite removes the earlier run's files once the new run is set up: a mistake
+    refused before (a variable that does not exist, a value the FMU refuses at
+    initialisation) leaves the earlier run whole (before: deleted, then refused)."""
+    out = tmp_path / "o"
+    base = ["run", str(SCENARIOS / "sim2_task_space.toml"), "--stop-time", "0.01",
+            "--no-plots", "--output-dir", str(out)]
+    assert main(base) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert main([*base, "--overwrite", *mistake]) == 2
+    capsys.readouterr()
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
