@@ -289,10 +289,27 @@ class Execution:
                 "link_lengths out: the arm's are used)")
         self.link_lengths = lengths
 
-    def _check_path_in_reach(self, where):
+    def _controller_fmu_path(self):
+        """(instance, circle) of a controller FMU's path (robocosim's Controller.fmu: its
+        parameters path_centre_1, path_centre_2, path_radius, at the values this run sets or
+        their declared starts), or None."""
+        from types import SimpleNamespace
+
+        values = {**self.fit.binding_values, **self.fit.start_values}
+        names = ("path_centre_1", "path_centre_2", "path_radius")
+        for inst, slave in self.slaves.items():
+            declared = {v.name: v for v in slave.model_description.modelVariables
+                        if v.name in names and v.causality == "parameter"}
+            if len(declared) == 3:
+                got = [float(values.get(f"{inst}.{n}", declared[n].start)) for n in names]
+                return inst, SimpleNamespace(cx=got[0], cy=got[1], radius=got[2])
+        return None
+
+    def _check_path_in_reach(self, where, path=None):
         """A task-space path the true arm cannot reach everywhere is refused: its circle
         must lie in the annulus |l1 - l2| <= |X| <= l1 + l2 (eq. 47)."""
-        path = getattr(getattr(self.controller, "nominal", None), "path", None)
+        if path is None:
+            path = getattr(getattr(self.controller, "nominal", None), "path", None)
         if not all(hasattr(path, a) for a in ("cx", "cy", "radius")):
             return
         l1, l2 = self.link_lengths
@@ -313,7 +330,11 @@ class Execution:
         there is none: a path out of the arm's reach, a setting the controller refuses."""
         sc, c = self.scenario, self.controller
         self._resolve_link_lengths()
-        if c is None:
+        if c is None:  # a controller FMU's path, checked against the same arm
+            found = self._controller_fmu_path()
+            if found is not None:
+                self._check_path_in_reach(f"{sc.path or 'scenario'}: controller FMU "
+                                          f"'{found[0]}'", found[1])
             return
         where = f"{sc.path or 'scenario'}: controller '{c.name}'"
         self._check_path_in_reach(where)

@@ -58,3 +58,14 @@ def test_a_path_the_arm_cannot_reach_is_refused(fmus, tmp_path, capsys, sets, sa
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and says in err, err
     assert "cannot follow it" in err
+
+
+def test_a_controller_fmus_path_the_arm_cannot_reach_is_refused(fmus, tmp_path, capsys):
+    """The closed-loop SSD, its controller an FMU: the same check, on the FMU's path
+    parameters (before: the run went on, 'completed', 2.4 m of error and 6 kV)."""
+    code = main(["run", str(SCENARIOS / "sim2_closed_loop.toml"), "--stop-time", "0.01",
+                 "--set", "arm.l1=0.3", "--no-plots", "--output-dir", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "controller FMU 'controller': its path (centre (0.8, 1) m, radius 0.2 m) " \
+           "reaches 1.48062 m from the base, beyond l1 + l2 = 1.05 m" in err
