@@ -229,9 +229,13 @@ def _run_in(args, scenario, out: Path) -> int:
                                "written until then"})
         raise
     if writer.failure is not None:  # a full disk: the run's files could not be written
-        print(f"robocosim: run stopped: {result.stop_reason if not result.completed else ''}"
-              f"{'; ' if not result.completed else ''}{writer.failure}; the rows written so "
-              f"far are in {out}", file=sys.stderr)
+        if writer.metrics is not None:  # the numbers all the same, on the screen
+            print_summary(result, writer.metrics, writer.files)
+        why = "" if result.stop_reason in writer.failure or result.completed else \
+            f" ({result.stop_reason})"
+        print(f"robocosim: run stopped: {writer.failure}; the run reached "
+              f"t = {result.stop_time_reached:.6g} s{why}; what was written is in {out}",
+              file=sys.stderr)
         return EXIT_STOPPED
     metrics = dict(writer.metrics)  # as written to metrics.json
     if args.reference:

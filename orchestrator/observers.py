@@ -298,8 +298,8 @@ class CsvStreamWriter:
             if self.failure is not None:
                 continue
             data = memoryview(format_rows(table))
+            done = 0
             try:
-                done = 0
                 while done < len(data):  # an unbuffered write may take part of the block
                     n = self.file.write(data[done:])
                     if not n:
@@ -307,12 +307,18 @@ class CsvStreamWriter:
                     done += n
                 self.written += len(data)
             except OSError as err:
-                try:  # whole rows only: the part of the block that went in is cut off
-                    self.file.truncate(self.written)
+                # whole rows only: the block's rows that went in whole are kept, a torn
+                # last one is cut off
+                whole = bytes(data[:done]).rfind(b"\n") + 1
+                try:
+                    self.file.truncate(self.written + whole)
+                    self.written += whole
                 except OSError:
-                    pass
+                    whole = 0
+                kept = bytes(data[:whole]).count(b"\n")
+                lost_from = table[min(kept, len(table) - 1), 0]
                 self.failure = (f"{self.path}: {err.strerror or err}: the rows from "
-                                f"t = {table[0, 0]:.10g} s on are not in it")
+                                f"t = {lost_from:.10g} s on are not in it")
 
     def close(self):
         self.queue.put(None)
@@ -399,3 +405,5 @@ class RunFilesWriter(Observer):
         except OSError as err:  # a full disk: said by the caller, the results so far kept
             where = err.filename or self.output_dir
             self.failure = f"{where}: not written: {err.strerror or err}"
+            self.files = getattr(err, "files", [])
+            self.metrics = getattr(err, "metrics", None)

@@ -136,14 +136,20 @@ def write_run_files(result, output_dir, plots: bool = True, metadata: dict | Non
         attempt(write_npz, files[0], result.results)
     elif streamed is None or Path(streamed).resolve() != files[0].resolve():
         attempt(write_csv, files[0], result.results)
+    if failed:  # no results file: the metrics and run.json must not say all went well
+        result.completed = False
+        result.stop_reason = f"{files[0]}: not written: {failed[0].strerror or failed[0]}"
     metrics = compute_metrics(result)
     attempt(write_json, files[1], metrics)
     meta = {**(metadata or {}), **run_metadata(result.scenario, result=result)}
     attempt(write_json, files[2], meta)
     if failed:
         names = ", ".join(Path(e.filename).name if e.filename else "?" for e in failed)
-        raise OSError(failed[0].errno, failed[0].strerror, f"{out}/{{{names}}}"
+        err = OSError(failed[0].errno, failed[0].strerror, f"{out}/{{{names}}}"
                       if len(failed) > 1 else failed[0].filename)
+        err.files = [f for f in files if f.exists()]
+        err.metrics = metrics  # computed all the same: the caller shows them
+        raise err
     if plots and result.results is None:
         log.warning("plots not written: the recording was too big to keep in memory "
                     "(results.csv has it all)")

@@ -476,3 +476,27 @@ def test_two_ctrl_c_leave_no_run_json_saying_running(fmus, tmp_path):
     run = json.loads((out / "run.json").read_text())
     assert run["completed"] is False and run["stop_reason"] != "running", run["stop_reason"]
     assert "Ctrl-C" in run["stop_reason"]
+
+
+@pytest.mark.skipif(not hasattr(__import__("resource"), "RLIMIT_FSIZE"),
+                    reason="needs RLIMIT_FSIZE (a POSIX system) to make a file fill up")
+def test_a_results_npz_that_cannot_be_written_is_no_completed_run(fmus, tmp_path):
+    """--format npz, the file too big for the disk: exit 1, the summary still shown, and
+    metrics.json and run.json say the run did not complete (before: 'completed', no data)."""
+    out = tmp_path / "run"
+    code = (
+        "import resource, signal, sys\n"
+        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (300000, 300000))\n"
+        "from robocosim.orchestrator.cli import main\n"
+        f"sys.exit(main(['run', {str(SCENARIOS / 'sim2_task_space.toml')!r}, '--no-plots',"
+        f" '--stop-time', '0.3', '--format', 'npz', '--output-dir', {str(out)!r}]))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 1, done.stderr
+    assert "max task error" in done.stdout
+    assert "results.npz: not written: File too large" in done.stderr.strip().splitlines()[-1]
+    assert not (out / "results.npz").exists()
+    for name in ("metrics.json", "run.json"):
+        data = json.loads((out / name).read_text())
+        assert data["completed"] is False and "results.npz: not written" in data["stop_reason"]
