@@ -56,7 +56,9 @@ def kind_of(folder: Path) -> str:
 def write_report(folder: Path, scenario: Path | None = None) -> Path:
     """DIR/report.html for `folder`; the scenario's text from `scenario` when given, else
     from what the folder records (study.json, run.json)."""
-    folder = Path(folder)
+    from .run_folder import output_folder
+
+    folder = output_folder(folder, "robocosim report")  # not /, ~, /tmp: it reads it all
     if not folder.is_dir():
         raise RobocosimError(f"{folder}: not a folder (robocosim report takes an output "
                              "folder of run, sweep, robustness or reproduce)")

@@ -34,22 +34,29 @@ KIND_MARKERS = (("run", RUN_MARKERS), ("sweep", ("max_stable_step.json",)),
                 ("reproduction", ("reproduction.json",)))
 
 
-def output_folder(text) -> Path:
-    """--output-dir as given, or refused: empty, the current folder, the filesystem's root
-    or the home folder (a command's files would land loose among others, and --overwrite
-    would remove files of those names there)."""
+def output_folder(text, option: str = "--output-dir") -> Path:
+    """--output-dir as given, or refused: empty, the current folder or one above it, the
+    filesystem's root, the home folder, the temporary folder (a command's files would land
+    loose among others, --overwrite would remove files of those names there, and a report
+    would read all of it)."""
+    import tempfile
+
     given = str(text)
     path = Path(given)
     try:
         where = path.expanduser().resolve()
     except (OSError, RuntimeError):
         where = None
-    special = {Path.cwd().resolve(): "the current one", Path(where.anchor if where else "/"):
-               "the filesystem's root", Path.home().resolve(): "the home folder"}
+    cwd = Path.cwd().resolve()
+    special = {cwd: "the current one", Path(where.anchor if where else "/"):
+               "the filesystem's root", Path.home().resolve(): "the home folder",
+               Path(tempfile.gettempdir()).resolve(): "the temporary folder"}
+    if where is not None and where not in special and where in cwd.parents:
+        special[where] = "a folder above the current one"
     if not given.strip() or where in special:
         what = special.get(where, "an empty name")
-        raise RobocosimError(f"--output-dir {given!r}: give a folder of its own for the "
-                             f"files (not {what})")
+        raise RobocosimError(f"{option} {given!r}: give a folder of its own for the files "
+                             f"(not {what})")
     return path
 
 

@@ -18,7 +18,7 @@ def _one_line(capsys, code, *parts):
         assert p in err, err
 
 
-@pytest.mark.parametrize("folder", ["", " ", ".", "/", "~"])
+@pytest.mark.parametrize("folder", ["", " ", ".", "/", "~", "..", "/tmp"])
 @pytest.mark.parametrize("study", [
     ["sweep", str(SIM2), "--step-sizes", "1e-4"],
     ["robustness", str(SIM2), "--step-sizes", "1e-4", "--vary", "arm.m2=0.5:1",
