@@ -305,6 +305,24 @@ class Execution:
                 return inst, SimpleNamespace(cx=got[0], cy=got[1], radius=got[2])
         return None
 
+    def _check_fmu_period(self, inst):
+        """robocosim's controller FMU samples at t0 + n period and fails a step that passes
+        one: a step that does not divide its period is refused before the run."""
+        values = {**self.fit.binding_values, **self.fit.start_values}
+        md = self.slaves[inst].model_description
+        declared = next((v.start for v in md.modelVariables if v.name == "period"), None)
+        period = values.get(f"{inst}.period", declared)
+        if period is None:
+            return
+        period, h = float(period), self.scenario.step_size
+        n = period / h
+        if round(n) < 1 or abs(n - round(n)) > 1e-9 * max(1.0, n):
+            raise ScenarioError(
+                f"{self.scenario.path or 'scenario'}: step {h:g} s: the controller FMU "
+                f"'{inst}' samples every {period:g} s (its parameter {inst}.period), which is "
+                f"no whole number of steps: the run would stop at the first sample it "
+                f"passes; take a step that divides it, or --set {inst}.period=P")
+
     def _check_path_in_reach(self, where, path=None):
         """A task-space path the true arm cannot reach everywhere is refused: its circle
         must lie in the annulus |l1 - l2| <= |X| <= l1 + l2 (eq. 47)."""
@@ -335,9 +353,19 @@ class Execution:
             if found is not None:
                 self._check_path_in_reach(f"{sc.path or 'scenario'}: controller FMU "
                                           f"'{found[0]}'", found[1])
+                self._check_fmu_period(found[0])
             return
         where = f"{sc.path or 'scenario'}: controller '{c.name}'"
         self._check_path_in_reach(where)
+        nominal = getattr(c, "nominal", None)
+        if hasattr(nominal, "reference"):  # its own model of the arm, at the first sample
+            try:
+                nominal.reference(sc.start_time)
+            except WorkspaceError as err:
+                raise ScenarioError(
+                    f"{where}: the path's start is out of the reach of the controller's own "
+                    f"model of the arm: {err} (see controller.length_factor, path_centre, "
+                    "path_radius)") from None
         if not sc.initial_from_controller:
             return
         try:

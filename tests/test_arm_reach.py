@@ -69,3 +69,24 @@ def test_a_controller_fmus_path_the_arm_cannot_reach_is_refused(fmus, tmp_path, 
     assert code == 2 and err.count("\n") == 1
     assert "controller FMU 'controller': its path (centre (0.8, 1) m, radius 0.2 m) " \
            "reaches 1.48062 m from the base, beyond l1 + l2 = 1.05 m" in err
+
+
+def test_a_controller_fmu_period_the_step_does_not_divide_is_refused(fmus, tmp_path, capsys):
+    """Before: the run stopped at t = 0 with the FMU's fatal doStep, exit 1."""
+    code = main(["run", str(SCENARIOS / "sim2_closed_loop.toml"), "--step-size", "2e-4",
+                 "--stop-time", "0.01", "--no-plots", "--output-dir", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "the controller FMU 'controller' samples every 0.0001 s" in err
+    assert "--set controller.period=P" in err
+
+
+def test_a_path_start_the_controllers_own_model_cannot_reach_is_refused(fmus, tmp_path,
+                                                                       capsys):
+    """length_factor 0.5: the controller's model of the arm reaches 0.75 m, the path starts
+    at 1.41 m (before: 0 steps, exit 1, WorkspaceError at t = 0)."""
+    code = main(["run", str(SIM2), "--set", "controller.length_factor=0.5", "--stop-time",
+                 "0.01", "--no-plots", "--output-dir", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "out of the reach of the controller's own model of the arm" in err
