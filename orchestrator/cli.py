@@ -92,6 +92,9 @@ def _load(path: Path):
     if p.suffix.lower() == ".fmu":
         raise RobocosimError(f"{p}: an FMU; run takes a scenario (.toml) or an SSP system "
                              "(.ssd, .ssp or a folder) that uses it")
+    if p.is_file() and p.suffix.lower() != ".toml":  # a results.csv, a metrics.json, ...
+        raise RobocosimError(f"{p}: a {p.suffix or 'suffix-less'} file; run and check take a "
+                             "scenario (.toml) or an SSP system (.ssd, .ssp or a folder)")
     return load_scenario(p)
 
 
@@ -143,7 +146,7 @@ def _run(args) -> int:
         try:
             with lock:
                 return _run_in(args, scenario, out)
-        except RobocosimError:
+        except (RobocosimError, KeyboardInterrupt):
             _forget_refused_folder(out)  # refused before step 1: leave no empty folder behind
             raise
     finally:

@@ -57,6 +57,8 @@ def output_folder(text, option: str = "--output-dir") -> Path:
         what = special.get(where, "an empty name")
         raise RobocosimError(f"{option} {given!r}: give a folder of its own for the files "
                              f"(not {what})")
+    if path.exists() and not path.is_dir():
+        raise RobocosimError(f"{option} {given!r}: is a file, not a folder")
     return path
 
 

@@ -137,3 +137,12 @@ def test_overwrite_keeps_the_earlier_run_when_the_new_one_is_refused(fmus, tmp_p
     assert main([*base, "--overwrite", *mistake]) == 2
     capsys.readouterr()
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+
+
+def test_run_refuses_a_file_of_another_kind_and_an_output_dir_that_is_a_file(tmp_path, capsys):
+    csv = tmp_path / "results.csv"
+    csv.write_text('"time"\n0\n')
+    assert main(["run", str(csv)]) == 2
+    assert "a .csv file; run and check take a scenario (.toml)" in capsys.readouterr().err
+    assert main(["run", str(SCENARIOS / "sim2_task_space.toml"), "--output-dir", str(csv)]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
