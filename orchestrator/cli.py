@@ -390,6 +390,10 @@ def _sweep_in(args, plan, out, stable, tol, lock) -> int:
             client.close()
             if cluster is not None:
                 cluster.close()
+    except KeyboardInterrupt:  # Ctrl-C: the same words as SIGTERM's, and the way back
+        print(f"robocosim: sweep interrupted (Ctrl-C); the rows done are in "
+              f"{out / 'runs.csv'}: the same command resumes", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except SystemExit as stop:
         if stop.code == EXIT_SIGTERM:  # said here, with the way back, instead of in main
             print(f"robocosim: sweep ended by SIGTERM; the rows done are in "

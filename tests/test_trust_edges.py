@@ -398,10 +398,15 @@ def test_a_controller_fmu_recorded_every_other_step_says_what_it_compares(fmus, 
 
 # -- 6. SIGTERM on a sweep: robocosim's line only --------------------------------------------
 
-def test_sigterm_on_a_sweep_says_one_line_and_keeps_the_rows(fmus, tmp_path):
+@pytest.mark.parametrize("signame, code, says", [
+    ("SIGTERM", 143, "sweep ended by SIGTERM"),
+    ("SIGINT", 130, "sweep interrupted (Ctrl-C)")])
+def test_sigterm_on_a_sweep_says_one_line_and_keeps_the_rows(fmus, tmp_path, signame, code,
+                                                             says):
     """The cluster closed under running tasks: its workers' "... ended with CancelledError"
     warnings were printed before robocosim's line; now the line (beside the progress) is
-    all, the rows done are kept and the folder is left unlocked."""
+    all, the rows done are kept and the folder is left unlocked. Ctrl-C says the same
+    (before: only 'robocosim: interrupted')."""
     import select
     import signal
     import subprocess
@@ -423,12 +428,12 @@ def test_sigterm_on_a_sweep_says_one_line_and_keeps_the_rows(fmus, tmp_path):
                 break
             seen += chunk
     assert b"runs: 1 of " in seen, seen[-500:]
-    proc.send_signal(signal.SIGTERM)  # a run is under way on the worker
+    proc.send_signal(getattr(signal, signame))  # a run is under way on the worker
     _, rest = proc.communicate(timeout=60)
-    assert proc.returncode == 143
+    assert proc.returncode == code
     lines = [line.strip() for line in re.split(r"[\r\n]", (seen + rest).decode())]
     said = [line for line in lines if line and not line.startswith("runs: ")]
-    assert said == [f"robocosim: sweep ended by SIGTERM; the rows done are in {out}/runs.csv: "
+    assert said == [f"robocosim: {says}; the rows done are in {out}/runs.csv: "
                     "the same command resumes"], said
     rows = (out / "runs.csv").read_text().splitlines()
     assert 2 <= len(rows) <= 6  # the header and the runs done, none torn

@@ -237,7 +237,13 @@ def _study_in(args, plan, notes, out) -> int:
     import signal
     import threading
 
-    from ..cli import EXIT_SIGTERM, EXIT_SIGTERM_SAID, EXIT_STOPPED, _terminate_as_exit
+    from ..cli import (
+        EXIT_INTERRUPTED,
+        EXIT_SIGTERM,
+        EXIT_SIGTERM_SAID,
+        EXIT_STOPPED,
+        _terminate_as_exit,
+    )
     from .robustness import LazyClient, run_study
     from .runner import make_client
 
@@ -254,6 +260,10 @@ def _study_in(args, plan, notes, out) -> int:
             for name in ("distributed", "distributed.client"):  # shutdown chatter
                 logging.getLogger(name).setLevel(logging.CRITICAL)
             client.close()
+    except KeyboardInterrupt:  # Ctrl-C: the same words as SIGTERM's, and the way back
+        print(f"robocosim: robustness study interrupted (Ctrl-C); the rows done are in "
+              f"{out / 'runs.csv'}: the same command resumes", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except SystemExit as stop:
         if stop.code == EXIT_SIGTERM:
             print(f"robocosim: robustness study ended by SIGTERM; the rows done are in "
