@@ -263,15 +263,16 @@ def test_a_controller_fmu_parameter_mistake_is_one_line(fmus, tmp_path, capsys, 
     assert words in err[0]
 
 
-def test_a_period_that_is_no_whole_number_of_steps_stops_the_run_saying_so(fmus, tmp_path,
-                                                                           capsys):
+def test_a_period_that_is_no_whole_number_of_steps_is_refused_before_the_run(fmus, tmp_path,
+                                                                            capsys):
+    """Before: the run stopped at the first sample it passed (exit 1)."""
     code = main(["run", str(SCENARIOS / "sim2_closed_loop.toml"), "--set",
                  "controller.period=1.5e-4", "--stop-time", "0.001", "--no-plots",
                  "--output-dir", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 1 and len(err) == 1, err
-    assert ("passes the sample instant t = 0.00015 s: the period 0.00015 s must be a whole "
-            "number of steps") in err[0]
+    assert code == 2 and len(err) == 1, err
+    assert ("the controller FMU 'controller' samples every 0.00015 s (its parameter "
+            "controller.period), which is no whole number of steps") in err[0]
 
 
 def test_replacing_a_component_that_is_not_there_is_refused(fmus, tmp_path, capsys):

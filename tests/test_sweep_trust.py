@@ -364,7 +364,8 @@ def test_an_unreachable_scheduler_fails_within_its_timeout(fmus, tmp_path, capsy
                  "--output-dir", str(tmp_path)])
     took = time.perf_counter() - t0
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1
+    said = [line for line in err.splitlines() if not line.startswith("robocosim: note:")]
+    assert code == 2 and len(said) == 1, err  # (a note: these runs are too short to judge)
     assert f"--scheduler {address}: no Dask scheduler answered within 1 s" in err
     assert took < 5.0
 
@@ -411,8 +412,8 @@ def test_an_output_dir_that_is_a_file_is_refused_before_any_cluster(fmus, tmp_pa
     code = main(["sweep", str(SIM2), "--step-sizes", "2e-4", "--output-dir",
                  str(tmp_path / "taken")])
     err = capsys.readouterr().err
-    assert code == 2 and err == f"robocosim: error: --output-dir {tmp_path / 'taken'}: is a " \
-                                "file, not a folder\n"
+    assert code == 2 and err == f"robocosim: error: --output-dir {str(tmp_path / 'taken')!r}: " \
+                                "is a file, not a folder\n"
 
 
 @pytest.mark.timeout(10)
