@@ -516,10 +516,9 @@ def _value_options(parser: argparse.ArgumentParser) -> set[str]:
         if isinstance(action, argparse._SubParsersAction):
             for sub in dict.fromkeys(action.choices.values()):
                 out |= _value_options(sub)
-        elif action.option_strings and action.nargs in (None, "?") and action.type is not None \
-                or action.option_strings and isinstance(action, (argparse._StoreAction,
-                                                                  argparse._AppendAction)):
-            out.update(action.option_strings)
+        elif action.option_strings and isinstance(action, (argparse._StoreAction,
+                                                           argparse._AppendAction)):
+            out.update(action.option_strings)  # (once-only options are _StoreActions too)
     return out
 
 

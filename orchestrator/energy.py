@@ -337,7 +337,8 @@ class EnergyObserver:
     """The meter after every step of any algorithm (Jacobi, Gauss-Seidel, refined); an
     observer (observers.py), without importing it: scenario.py imports this module."""
 
-    #: a point seen twice is metered once (the compiled loop, native/rcloop.c, calls it)
+    #: a point seen twice is metered once: the Python loop sees the point where the compiled
+    #: loop (native/rcloop.c, which meters its own steps: native_meter_spec) hands over
     step_complete_idempotent = True
 
     def __init__(self, meter: EnergyMeter):

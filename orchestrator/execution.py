@@ -289,29 +289,34 @@ class Execution:
                 "link_lengths out: the arm's are used)")
         self.link_lengths = lengths
 
+    def _parameter_value(self, inst, name):
+        """The value this run gives parameter `inst.name` (a start value, else an SSD
+        binding), else its model description's start; None when it has neither."""
+        key = f"{inst}.{name}"
+        for given in (self.fit.start_values, self.fit.binding_values):
+            if key in given:
+                return given[key]
+        md = self.slaves[inst].model_description
+        return next((v.start for v in md.modelVariables if v.name == name), None)
+
     def _controller_fmu_path(self):
-        """(instance, circle) of a controller FMU's path (robocosim's Controller.fmu: its
-        parameters path_centre_1, path_centre_2, path_radius, at the values this run sets or
-        their declared starts), or None."""
+        """(instance, circle) of robocosim's controller FMU's path (its parameters
+        path_centre_1, path_centre_2, path_radius, as this run sets them), or None."""
         from types import SimpleNamespace
 
-        values = {**self.fit.binding_values, **self.fit.start_values}
-        names = ("path_centre_1", "path_centre_2", "path_radius")
+        from .metrics import is_controller_fmu
+
         for inst, slave in self.slaves.items():
-            declared = {v.name: v for v in slave.model_description.modelVariables
-                        if v.name in names and v.causality == "parameter"}
-            if len(declared) == 3:
-                got = [float(values.get(f"{inst}.{n}", declared[n].start)) for n in names]
-                return inst, SimpleNamespace(cx=got[0], cy=got[1], radius=got[2])
+            if is_controller_fmu(slave.model_description):
+                cx, cy, r = (float(self._parameter_value(inst, n))
+                             for n in ("path_centre_1", "path_centre_2", "path_radius"))
+                return inst, SimpleNamespace(cx=cx, cy=cy, radius=r)
         return None
 
     def _check_fmu_period(self, inst):
         """robocosim's controller FMU samples at t0 + n period and fails a step that passes
         one: a step that does not divide its period is refused before the run."""
-        values = {**self.fit.binding_values, **self.fit.start_values}
-        md = self.slaves[inst].model_description
-        declared = next((v.start for v in md.modelVariables if v.name == "period"), None)
-        period = values.get(f"{inst}.period", declared)
+        period = self._parameter_value(inst, "period")
         if period is None:
             return
         period, h = float(period), self.scenario.step_size

@@ -161,6 +161,11 @@ def compute_metrics(result) -> dict:
 CONTROLLER_FMU = ("Controller", "The paper's discrete-time control laws")
 
 
+def is_controller_fmu(md) -> bool:
+    """The fmpy model description `md` is robocosim's controller FMU's."""
+    return (md.modelName, (md.description or "")[:len(CONTROLLER_FMU[1])]) == CONTROLLER_FMU
+
+
 def controller_fmu_columns(result) -> tuple[str, list[str]] | None:
     """(instance, the recorded system outputs it feeds) of robocosim's controller FMU in
     the run, or None (a Python controller, or no such FMU)."""
@@ -175,7 +180,7 @@ def controller_fmu_columns(result) -> tuple[str, list[str]] | None:
             md = read_model_description(str(path), validate=False)
         except Exception:  # an unpacked .ssp's FMU is gone with its folder: not known
             continue
-        if (md.modelName, (md.description or "")[:len(CONTROLLER_FMU[1])]) != CONTROLLER_FMU:
+        if not is_controller_fmu(md):
             continue
         try:
             system = read_system(sc.system)

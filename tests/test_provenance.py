@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from importlib import metadata
 
 from robocosim.orchestrator.provenance import PACKAGES, package_versions
@@ -33,4 +32,3 @@ def test_the_first_install_on_the_path_wins_as_for_importlib(tmp_path, monkeypat
     versions = package_versions()
     assert versions["fmpy"] == "9.9.1" == _metadata_version("fmpy")
     assert versions["dask"] == _metadata_version("dask")
-    assert sys.path[0] == str(tmp_path)

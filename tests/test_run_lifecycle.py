@@ -428,8 +428,27 @@ def test_stop_handlers_are_restored_after_a_run_and_left_alone_in_a_thread(fmus)
     assert done == [True]
 
 
-@pytest.mark.skipif(not hasattr(__import__("resource"), "RLIMIT_FSIZE"),
-                    reason="needs RLIMIT_FSIZE (a POSIX system) to make a file fill up")
+#: a file that fills up (a file-size limit: EFBIG, the same path as a full disk's ENOSPC)
+needs_file_size_limit = pytest.mark.skipif(
+    not hasattr(__import__("resource"), "RLIMIT_FSIZE"),
+    reason="needs RLIMIT_FSIZE (a POSIX system) to make a file fill up")
+
+
+def _run_with_file_limit(limit: int, *args: str) -> subprocess.CompletedProcess:
+    """`robocosim run sim2_task_space.toml --no-plots ARGS` in a process whose files may not
+    grow beyond `limit` bytes (SIGXFSZ ignored: a write fails instead)."""
+    code = (
+        "import resource, signal, sys\n"
+        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        f"resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))\n"
+        "from robocosim.orchestrator.cli import main\n"
+        f"sys.exit(main(['run', {str(SCENARIOS / 'sim2_task_space.toml')!r}, '--no-plots', "
+        f"*{list(args)!r}]))\n")
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+
+
+@needs_file_size_limit
 @pytest.mark.parametrize("limit, stop", [(3_000_000, 1.3), (300_000, 0.3)])
 def test_a_results_file_that_fills_up_stops_the_run_with_whole_rows(fmus, tmp_path, limit,
                                                                     stop):
@@ -440,15 +459,7 @@ def test_a_results_file_that_fills_up_stops_the_run_with_whole_rows(fmus, tmp_pa
     import csv
 
     out = tmp_path / "run"
-    code = (
-        "import resource, signal, sys\n"
-        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
-        f"resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))\n"
-        "from robocosim.orchestrator.cli import main\n"
-        f"sys.exit(main(['run', {str(SCENARIOS / 'sim2_task_space.toml')!r}, '--no-plots',"
-        f" '--stop-time', '{stop}', '--output-dir', {str(out)!r}]))\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
+    done = _run_with_file_limit(limit, "--stop-time", str(stop), "--output-dir", str(out))
     assert done.returncode == 1, done.stderr
     line = done.stderr.strip().splitlines()[-1]
     assert line.startswith("robocosim: run stopped: ") and "results.csv: File too large" in line
@@ -478,21 +489,13 @@ def test_two_ctrl_c_leave_no_run_json_saying_running(fmus, tmp_path):
     assert "Ctrl-C" in run["stop_reason"]
 
 
-@pytest.mark.skipif(not hasattr(__import__("resource"), "RLIMIT_FSIZE"),
-                    reason="needs RLIMIT_FSIZE (a POSIX system) to make a file fill up")
+@needs_file_size_limit
 def test_a_results_npz_that_cannot_be_written_is_no_completed_run(fmus, tmp_path):
     """--format npz, the file too big for the disk: exit 1, the summary still shown, and
     metrics.json and run.json say the run did not complete (before: 'completed', no data)."""
     out = tmp_path / "run"
-    code = (
-        "import resource, signal, sys\n"
-        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
-        "resource.setrlimit(resource.RLIMIT_FSIZE, (300000, 300000))\n"
-        "from robocosim.orchestrator.cli import main\n"
-        f"sys.exit(main(['run', {str(SCENARIOS / 'sim2_task_space.toml')!r}, '--no-plots',"
-        f" '--stop-time', '0.3', '--format', 'npz', '--output-dir', {str(out)!r}]))\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
+    done = _run_with_file_limit(300_000, "--stop-time", "0.3", "--format", "npz",
+                                "--output-dir", str(out))
     assert done.returncode == 1, done.stderr
     assert "max task error" in done.stdout
     assert "results.npz: not written: File too large" in done.stderr.strip().splitlines()[-1]

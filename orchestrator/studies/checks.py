@@ -303,10 +303,6 @@ def check_plan(plan, scenario) -> list[str]:
     return notes
 
 
-#: robocosim's controller FMU (fmus/controller_fmu.py), as its model description names it
-CONTROLLER_FMU = ("Controller", "The paper's discrete-time control laws")
-
-
 def check_runs_start(plan, scenario) -> None:
     """What every run checks before its first step, done here before a cluster: the
     scenario of each run's spec (sweep.scenario_of: every axis applied, Scenario.check), and
@@ -365,9 +361,11 @@ def check_specs_start(specs, scenario) -> None:
 def _controller_fmu_periods(fit) -> dict[str, float]:
     """instance -> `period` [s] of every robocosim controller FMU of a fitted system: the
     run's start value, else the SSD's binding, else the FMU's own start."""
+    from ..metrics import is_controller_fmu
+
     periods = {}
     for name, md in fit.model_descriptions.items():
-        if (md.modelName, (md.description or "")[:len(CONTROLLER_FMU[1])]) != CONTROLLER_FMU:
+        if not is_controller_fmu(md):
             continue
         key = f"{name}.period"
         given = fit.start_values.get(key, fit.binding_values.get(key))
