@@ -13,6 +13,7 @@ import math
 
 from .bus import SignalBus
 from .errors import ScenarioError, SimulationError
+from .slave import DISCARD
 
 
 class StepFailure(SimulationError):
@@ -23,7 +24,32 @@ class StepFailure(SimulationError):
         self.instance = instance
 
 
+class StepDiscarded(StepFailure):
+    """fmi2DoStep returned fmi2Discard (FMI 2.0 section 4.2.3), or an FMI 3.0 step returned
+    early or asked to end: the FMU stopped at ``last_time``. ``terminated``: it asks the
+    master to end the simulation there (fmi2Terminated, terminateSimulation), which ends the
+    run as completed; else the step could not be done and the run stops."""
+
+    def __init__(self, message: str, instance: str, last_time: float, terminated: bool):
+        super().__init__(message, instance)
+        self.last_time, self.terminated = last_time, terminated
+
+
+def discarded(port, t: float) -> StepDiscarded:
+    """What a discarded step from t means, from the FMU's status queries."""
+    terminated, last = port.slave.stop_status(t)
+    if terminated:
+        return StepDiscarded(f"{port.name} ended the simulation at t = {last:.10g} s "
+                             f"(fmi{port.slave.fmi_version[0]}Terminated in the step from "
+                             f"t = {t:.10g} s)", port.name, last, True)
+    return StepDiscarded(f"{port.slave.describe_failure('fmi2DoStep', DISCARD)} in the step "
+                         f"from t = {t:.10g} s; its last successful time is {last:.10g} s "
+                         "and it does not ask to end the simulation", port.name, last, False)
+
+
 def _fail(port, call, status, t):
+    if call == "fmi2DoStep" and status == DISCARD:
+        raise discarded(port, t)
     port.slave.note_status(status)
     raise StepFailure(f"{port.slave.describe_failure(call, status)} at t = {t:.10g} s",
                       port.name)

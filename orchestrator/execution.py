@@ -22,13 +22,14 @@ import numpy as np
 from robocosim.controllers import make_controller
 from robocosim.models.kinematics import WorkspaceError
 
-from .algorithm import ALGORITHMS, StepFailure, read_outputs
+from .algorithm import ALGORITHMS, StepDiscarded, StepFailure, discarded, read_outputs
 from .bus import SignalBus
 from .energy import attach_meter, run_stats
 from .errors import RobocosimError, ScenarioError, SimulationError
+from .initial_inputs import make_inputs_consistent
 from .observers import Observer
 from .scenario import Scenario
-from .slave import Fmi2Slave, open_slave
+from .slave import DISCARD, Fmi2Slave, open_slave
 from .system import read_system
 
 log = logging.getLogger("robocosim")
@@ -182,10 +183,14 @@ class Execution:
             s.setup(sc.start_time, sc.stop_time)
             s.enter_initialization_mode()
         self._apply_start_values(values)
+        for p in self.bus.ports.values():
+            p.load_inputs()  # inputs nobody drives keep their start values
+        # FMI 2.0 3.2.3: connected inputs set from their sources before leaving
+        # Initialization Mode, so the t0 row and the first step are consistent
+        self.initialization = make_inputs_consistent(self.bus, sc.start_time)
         for s in self.slaves.values():
             s.exit_initialization_mode()
         for p in self.bus.ports.values():
-            p.load_inputs()  # inputs nobody drives keep their start values
             read_outputs(p, sc.start_time)
 
     # -- the run -----------------------------------------------------------------
@@ -461,6 +466,7 @@ class Execution:
         native_recorder = self._set_up(n_steps)
         native = self.native
         k, completed, reason = 0, False, "completed"
+        ended_at = None  # where an FMU ended the simulation (fmi2Terminated)
         decimation = sc.controller_decimation() if self.controller else 0
         step, observers = self.algorithm.step, self.observers
         controller, read, write = self.controller, None, None
@@ -524,10 +530,7 @@ class Execution:
                                 obs.from_native(k, t0 + k * h)
                         if status == 1:  # the native stepper failed at point k
                             t = t0 + k * h
-                            after_step = native.failure.call in (0, 3)
-                            message, instance = native.describe_failure(
-                                t0 + (k + after_step) * h)
-                            raise StepFailure(message, instance)
+                            raise self._native_failure(k)
                         pending = payload if status == 2 else None
                 t = t0 + k * h
                 if stop.signum is not None and k < final:  # a stop request: k is the last
@@ -587,10 +590,14 @@ class Execution:
                 if done < chunk:
                     k += done
                     t = t0 + k * h
-                    after_step = native.failure.call in (0, 3)  # reading outputs of t_k+1
-                    message, instance = native.describe_failure(t0 + (k + after_step) * h)
-                    raise StepFailure(message, instance)
+                    raise self._native_failure(k)
                 k += chunk
+        except StepDiscarded as err:  # the FMU stopped inside the step from t_k
+            reason = str(err)
+            if err.terminated:  # it asks to end there: the run is complete (FMI 2.0 4.2.3)
+                completed, ended_at = True, max(err.last_time, t)
+                log.warning("%s: the run ends there, complete", reason)
+                self._record_end(k, ended_at, native_recorder)
         except SimulationError as err:  # StepFailure included
             reason = str(err)
         except KeyboardInterrupt:
@@ -609,7 +616,8 @@ class Execution:
         wall = time.perf_counter() - wall0  # the run from loading its FMUs to freeing them
         result = RunResult(
             scenario=sc, results=results, completed=completed, stop_reason=reason,
-            stop_time_reached=t0 + k * h if completed else t, steps=k, wall_time=wall,
+            stop_time_reached=(ended_at if ended_at is not None else t0 + k * h if completed
+                               else t), steps=k, wall_time=wall,
             controller=self.controller.describe() if self.controller else None,
             initial_state=self.initial_state,
             rejected_steps=getattr(self.algorithm, "rejected", 0), results_file=results_file,
@@ -623,6 +631,30 @@ class Execution:
         for obs in observers:  # writing files is not part of the run's time
             obs.simulation_ended(result)
         return result
+
+    def _native_failure(self, k: int) -> StepFailure:
+        """The failure the native stepper stopped on in the step from point k."""
+        native, sc = self.native, self.scenario
+        t = sc.start_time + k * sc.step_size
+        if native.failure.call == 2 and native.failure.status == DISCARD:
+            return discarded(native.ports_py[native.failure.port], t)
+        after_step = native.failure.call in (0, 3)  # reading outputs of t_k+1
+        message, instance = native.describe_failure(t + after_step * sc.step_size)
+        return StepFailure(message, instance)
+
+    def _record_end(self, k: int, t_end: float, native_recorder) -> None:
+        """The row where an FMU ended the simulation inside the step from point k (at its
+        last successful time, after point k): every output read again, recorded as the
+        last point. Components that completed the step hold their values at t_k + h."""
+        t_k = self.scenario.start_time + k * self.scenario.step_size
+        if not t_end > t_k:
+            return  # it ended at t_k: that row is recorded already
+        for p in self.bus.ports.values():
+            read_outputs(p, t_end)
+        self.final_k = k + 1
+        for obs in self.observers:
+            if hasattr(obs, "native_spec"):  # the recorders (a row off the time grid)
+                obs.step_complete(k + 1, t_end)
 
     def _collect(self):
         """(results in memory or None, the file they were streamed to or None)."""

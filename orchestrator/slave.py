@@ -287,6 +287,22 @@ class Fmi2Slave:
     def do_step(self, t: float, h: float) -> int:
         return self.raw_do_step(self.component, t, h, 1)
 
+    def stop_status(self, t: float) -> tuple[bool, float]:
+        """(terminated, last successful time) after fmi2DoStep from `t` returned fmi2Discard
+        (FMI 2.0 section 4.2.3: fmi2GetBooleanStatus(fmi2Terminated) and
+        fmi2GetRealStatus(fmi2LastSuccessfulTime)); a query the FMU refuses counts as not
+        terminated at `t`."""
+        flag, last = ctypes.c_int(0), ctypes.c_double(t)
+        f = self._fmu._functions
+        try:
+            if f["fmi2GetBooleanStatus"](self.component, 3, ctypes.byref(flag)) > WARNING:
+                flag.value = 0  # fmi2Terminated = 3 in fmi2StatusKind
+            if f["fmi2GetRealStatus"](self.component, 2, ctypes.byref(last)) > WARNING:
+                last.value = t  # fmi2LastSuccessfulTime = 2
+        except (KeyError, OSError):
+            return False, t
+        return bool(flag.value), float(last.value)
+
     # -- state (fmpy spells it FMUstate for FMI 2.0, FMUState for 3.0) ----------------
     def get_state(self):
         if not self.capabilities.canGetAndSetFMUstate:
@@ -372,7 +388,18 @@ class Fmi3Slave(Fmi2Slave):
         refs = [ctypes.byref(x) for x in (*flags, last)]
         self.raw_get_real = lambda c, vrs, n, values: get(c, vrs, n, values, n)
         self.raw_set_real = lambda c, vrs, n, values: set_(c, vrs, n, values, n)
-        self.raw_do_step = lambda c, t, h, new: step(c, t, h, True, *refs)
+        self._step_flags, self._last_time = flags, last
+
+        def do_step(c, t, h, new):
+            # FMI 3.0 4.2.1: terminateSimulation, or an early return before t + h, is the
+            # FMU stopping: reported as FMI 2.0's discard, explained by stop_status
+            status = step(c, t, h, True, *refs)
+            if status <= WARNING and (flags[1].value or (flags[2].value
+                                                         and last.value < t + h)):
+                return DISCARD
+            return status
+
+        self.raw_do_step = do_step
         self._freed = False
         self.fatal = False
         self.values_set: set[str] = set()
@@ -380,6 +407,10 @@ class Fmi3Slave(Fmi2Slave):
 
     def setup(self, start_time: float, stop_time: float | None = None):
         self._times = (start_time, stop_time)
+
+    def stop_status(self, t: float) -> tuple[bool, float]:
+        """(terminateSimulation, lastSuccessfulTime) of the last fmi3DoStep."""
+        return bool(self._step_flags[1].value), float(self._last_time.value)
 
     def enter_initialization_mode(self):
         t0, t1 = self._times

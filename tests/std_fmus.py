@@ -91,3 +91,66 @@ def build(out: Path) -> dict[str, Path]:
     return {name: build_c_fmu(SOURCES / header, describe(), name, Path(out) / f"{name}.fmu",
                               skeleton=SOURCES / "std_fmu.c")
             for name, (header, describe) in MODELS.items()}
+
+
+def write_ssd(folder: Path, components: dict[str, Path], connections, *, stop=1.0, step=0.1,
+              system_connectors=(), values=None) -> Path:
+    """A plain SSP 1.0 system in `folder`: `connections` as ("a.x", "b.u") or
+    ("a.x", "b.u", factor, offset); `system_connectors` as (name, kind, type[, unit]);
+    `values`: {"instance.variable": value} as a component parameter binding each."""
+    import html
+
+    values = values or {}
+    folder.mkdir(parents=True, exist_ok=True)
+    elements = []
+    for name, fmu in components.items():
+        bound = {k.split(".", 1)[1]: v for k, v in values.items() if k.split(".", 1)[0] == name}
+        params = "".join(
+            f'<ssv:Parameter name="{n}">'
+            + (f'<ssv:Boolean value="{str(v).lower()}"/>' if isinstance(v, bool) else
+               f'<ssv:Integer value="{v}"/>' if isinstance(v, int) else
+               f'<ssv:Real value="{v!r}"/>') + "</ssv:Parameter>" for n, v in bound.items())
+        binding = (f'<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+                   f'<ssv:ParameterSet version="1.0" name="p"><ssv:Parameters>{params}'
+                   f'</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>'
+                   f'</ssd:ParameterBinding></ssd:ParameterBindings>') if bound else ""
+        elements.append(f'<ssd:Component name="{name}" source="{html.escape(str(fmu))}" '
+                        f'type="application/x-fmu-sharedlibrary">{binding}</ssd:Component>')
+
+    def endpoint(side, text):
+        inst, _, var = text.rpartition(".")
+        return (f'{side}Element="{inst}" ' if inst else "") + f'{side}Connector="{var}"'
+
+    links = []
+    for c in connections:
+        start, end = c[0], c[1]
+        lt = (f'<ssc:LinearTransformation factor="{c[2]!r}" offset="{c[3]!r}"/>'
+              if len(c) > 2 else "")
+        links.append(f'<ssd:Connection {endpoint("start", start)} {endpoint("end", end)}>'
+                     f'{lt}</ssd:Connection>' if lt else
+                     f'<ssd:Connection {endpoint("start", start)} {endpoint("end", end)}/>')
+    connectors = "".join(
+        f'<ssd:Connector name="{c[0]}" kind="{c[1]}"><ssc:{c[2]}'
+        + (f' unit="{c[3]}"' if len(c) > 3 and c[3] else "") + "/></ssd:Connector>"
+        for c in system_connectors)
+    units = sorted({c[3] for c in system_connectors if len(c) > 3 and c[3]})
+    unit_defs = "".join(f'<ssc:Unit name="{u}"><ssc:BaseUnit/></ssc:Unit>' for u in units)
+    ssd = folder / "SystemStructure.ssd"
+    ssd.write_text(
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        '<ssd:SystemStructureDescription version="1.0" name="std" '
+        'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+        'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
+        'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">'
+        '<ssd:System name="std">'
+        + (f"<ssd:Connectors>{connectors}</ssd:Connectors>" if connectors else "")
+        + f'<ssd:Elements>{"".join(elements)}</ssd:Elements>'
+        + (f'<ssd:Connections>{"".join(links)}</ssd:Connections>' if links else "")
+        + "</ssd:System>"
+        + (f"<ssd:Units>{unit_defs}</ssd:Units>" if unit_defs else "")
+        + f'<ssd:DefaultExperiment startTime="0" stopTime="{stop!r}">'
+        '<ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
+        f'<osp:FixedStepAlgorithm xmlns:osp="http://opensimulationplatform.com/SSP/'
+        f'OSPAnnotations" baseStepSize="{step!r}"/></ssc:Annotation></ssd:Annotations>'
+        "</ssd:DefaultExperiment></ssd:SystemStructureDescription>\n")
+    return ssd
