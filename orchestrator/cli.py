@@ -130,6 +130,9 @@ def _run(args) -> int:
             raise RobocosimError(f"--record-every {args.record_every}: record every n-th "
                                  "step needs a whole number n >= 1")
         scenario.record_every = args.record_every
+    scenario.outputs = [*scenario.outputs, *(args.record or [])]
+    if args.strict_units:
+        scenario.strict_units = True
     if args.format == "npz" and args.reference:
         raise RobocosimError("--format npz with --reference: the reference is written as "
                              "reference.csv beside results.csv; use --format csv")
@@ -602,6 +605,14 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--record-every", type=option_int, metavar="N",
                    help="record every N-th communication step (default: the scenario's "
                         "[output] record_every, else 1); maxima between two are missed")
+    r.add_argument("--record", action="append", metavar="PATTERN",
+                   help="record this system connector or component variable (instance."
+                        "variable; * and ? match, e.g. 'motor.*', '*.tau*'); repeatable; "
+                        "default: the system's connectors, or every component output of a "
+                        "system without output connectors")
+    r.add_argument("--strict-units", action="store_true",
+                   help="refuse a connection between a connector with a unit and one "
+                        "without (default: passed unconverted, with a warning)")
     r.add_argument("--format", choices=["csv", "npz"], default="csv",
                    help="result file: results.csv (default, streamed as the run goes) or "
                         "results.npz (NumPy arrays by column name, written at the end; the "

@@ -28,6 +28,7 @@ from .energy import attach_meter, run_stats
 from .errors import RobocosimError, ScenarioError, SimulationError
 from .initial_inputs import make_inputs_consistent
 from .observers import Observer
+from .recording import plan_recording
 from .scenario import Scenario
 from .slave import DISCARD, Fmi2Slave, open_slave
 from .system import read_system
@@ -87,7 +88,10 @@ class Execution:
         self.system = self.fit.system
         for name, path in self.system.components.items():
             self.slaves[name] = open_slave(path, name, logging_on=self.logging_on)
-        self.bus = SignalBus(self.system, self.slaves, sc.output_variables)
+        self.recording = plan_recording(sc, self.system, self.slaves)
+        extra = [*sc.output_variables, *(n for n in self.recording.extra
+                                         if n not in sc.output_variables)]
+        self.bus = SignalBus(self.system, self.slaves, extra)
         refined = sc.coupling != "zoh" or sc.step_rejection
         if refined:
             if sc.algorithm != "jacobi":
@@ -691,6 +695,8 @@ def fit_or_refuse(scenario: Scenario, system):
         more = f" (and {len(problems) - 1} more: robocosim check lists them)" \
             if len(problems) > 1 else ""
         raise ScenarioError(problems[0] + more)
+    for warning in fit.warnings:  # allowed by the standard, maybe not meant (fitting.Fit)
+        log.warning("%s", warning)
     for note in fit.notes:  # what overrides or doubts an FMU's own word is worth a warning
         loud = any(w in note for w in ("declares", "shares valueReference", " defines '"))
         log.log(logging.WARNING if loud else logging.INFO, "%s", note)

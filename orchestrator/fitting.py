@@ -77,6 +77,10 @@ class Fit:
     rows: list[PortRow] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    #: what SSP 1.0 allows but may be a mistake (a unit on one side of a connection only):
+    #: on stderr, in `check` and in run.json; not problems (the exit code counts those)
+    warnings: list[str] = field(default_factory=list)
+    strict_units: bool = False  # the scenario's strict_units / --strict-units
     fmus: dict = field(default_factory=dict)  # instance -> model description (replaced)
     model_descriptions: dict = field(default_factory=dict)  # every instance
     #: the scenario's start values, typed, keyed by system connector or instance.variable
@@ -141,7 +145,8 @@ def fit_system(system: SystemStructure, replace: dict, ports: dict, scenario=Non
                                             str(scenario.path or "scenario"))
     new = copy.copy(system)
     new.components = dict(system.components)
-    fit = Fit(system=new, notes=list(system.notes), original=system)
+    fit = Fit(system=new, notes=list(system.notes), original=system,
+              strict_units=bool(getattr(scenario, "strict_units", False)))
     entries = _port_entries(ports)
     for inst in replace:
         if inst not in system.components:
@@ -572,6 +577,17 @@ def _fit_connection(c: Connection, rows, system, fit) -> Connection | None:
                                                             and e_unit is None) or stated:
             pass  # a connector without a unit (a system one, or one [ports] scales) takes
             # the other side's
+        elif s_unit is None or e_unit is None:
+            # SSP 1.0 converts between two declared units only: the value passes as it is
+            side, unit = (c.end, e_unit) if s_unit is None else (c.start, s_unit)
+            other = c.start if s_unit is None else c.end
+            text = (f"{label}: {side} is in '{unit}' and {other} has no unit: the value "
+                    "passes unconverted (SSP 1.0)")
+            if fit.strict_units:
+                fit.problems.append(f"{text}; strict_units refuses it: declare the unit on "
+                                    "both sides (the SSD connector, or [ports] unit = ...)")
+                return None
+            fit.warnings.append(f"{text}; strict_units = true (--strict-units) refuses it")
         else:
             s_defs, e_defs = (
                 _fmu_units(fit.model_descriptions.get(r.instance))
@@ -877,6 +893,8 @@ def compatibility_report(scenario, system: SystemStructure, fit: Fit) -> tuple[s
         lines += [f"    {k} = {v!r}" for k, v in fit.binding_values.items()]
     for n in fit.notes:
         lines.append(f"note: {n}")
+    for w in fit.warnings:
+        lines.append(f"warning: {w}")
     for p in problems:
         lines.append(f"problem: {p}")
     lines.append(f"{len(problems)} problem(s)")

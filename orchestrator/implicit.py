@@ -155,15 +155,22 @@ class ImplicitAlgorithm:
     @classmethod
     def from_execution(cls, execution):
         """Built by execution.py from the run's bus and its scenario's implicit_* keys."""
-        sc = execution.scenario
-        for name, slave in execution.slaves.items():  # a sampled component is not iterated
-            sampled = sampled_outputs(slave.model_description)
+        sc, bus = execution.scenario, execution.bus
+        by_buffer = {id(p.out_buf): p for p in bus.ports.values()}
+        feeding = {(by_buffer[id(src)].name, by_buffer[id(src)].out_names[si])
+                   for transfers in bus.transfers.values() for _d, _i, src, si, _f, _o in transfers}
+        for name, slave in execution.slaves.items():  # a sampled output is no iterate
+            # only a discrete output that feeds an input would be iterated wrongly; one
+            # that is recorded, or feeds nothing, is read once per step like any other
+            sampled = [v for v in sampled_outputs(slave.model_description)
+                       if (name, v) in feeding]
             if sampled:
                 raise ScenarioError(
                     f"{sc.path or 'scenario'}: algorithm 'implicit' would iterate the inputs "
                     f"of '{name}' ({slave.path.name}), a sampled component: its output(s) "
-                    f"{', '.join(sampled[:4])}{' ...' if len(sampled) > 4 else ''} are "
-                    "discrete (it samples its inputs at t_k, not an iterate of t_k+1); use "
+                    f"{', '.join(sampled[:4])}{' ...' if len(sampled) > 4 else ''} feeding "
+                    "other components are discrete (it samples its inputs at t_k, not an "
+                    "iterate of t_k+1); use "
                     "gauss-seidel with it first, or the Python controller "
                     "([controller] replaces)")
         return cls(execution.bus, sc.order, **check_options(sc.implicit, sc.path or "scenario"))

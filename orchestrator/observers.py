@@ -106,9 +106,12 @@ class TimeSeriesRecorder(Observer):
             self._names.append(name)
             self._columns.append((offset[(port.name, port.out_names[si])], f, o))
             aliased.add((port.name, port.out_names[si]))
+        keep = getattr(getattr(execution, "recording", None), "keep", None)
+        extra = set(execution.scenario.output_variables)
         for key in raw_names:
-            if key not in aliased:
-                self._names.append(f"{key[0]}.{key[1]}")
+            name = f"{key[0]}.{key[1]}"
+            if key not in aliased and (keep is None or name in keep or name in extra):
+                self._names.append(name)  # recording.py: what the user named, if anything
                 self._columns.append(offset[key])
         width = 1 + len(raw_names)
         c = execution.controller

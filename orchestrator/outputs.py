@@ -101,6 +101,8 @@ def run_metadata(scenario, execution=None, result=None, packages=None) -> dict:
             initial_state=execution.initial_state,
             digests=digests(sc.path, sc.system, components),
             packages=packages or package_versions())
+        meta["warnings"] = list(getattr(getattr(execution, "fit", None), "warnings", []))
+        meta["initialization"] = getattr(execution, "initialization", None)
         if hasattr(execution.algorithm, "options"):  # e.g. implicit's, defaults included
             meta["algorithm_options"] = execution.algorithm.options()
     if result is not None:

@@ -3,6 +3,8 @@
 ```toml
 name = "sim2_task_space"
 system = "systems/motor_arm"          # .ssd, .ssp or folder, relative to this file
+# outputs = ["arm.q1", "motor.*"]     # what to record (orchestrator/recording.py)
+# strict_units = false                # true: refuse a unit on one side of a connection only
 
 [simulation]
 start_time = 0.0
@@ -78,7 +80,7 @@ COUPLINGS = ("zoh", "extrapolate", "input-derivatives")
 SCHEMA = {
     "": {"name": str, "description": str, "system": str, "simulation": dict,
          "controller": dict, "initial_state": dict, "start_values": dict, "output": dict,
-         "replace": dict, "ports": dict},
+         "replace": dict, "ports": dict, "outputs": list, "strict_units": bool},
     "simulation": {"start_time": (int, float), "stop_time": (int, float),
                    "step_size": (int, float), "algorithm": str, "order": list,
                    "coupling": str, "step_rejection": bool,
@@ -116,6 +118,12 @@ class Scenario:
     link_lengths_given: bool = False
     start_values: dict = field(default_factory=dict)
     output_variables: list[str] = field(default_factory=list)
+    #: what to record: system connectors and component variables, fnmatch patterns
+    #: ("arm.q1", "motor.*", "*.tau*"); empty: the default (orchestrator/recording.py)
+    outputs: list[str] = field(default_factory=list)
+    #: refuse a connection between a connector with a unit and one without (SSP 1.0 passes
+    #: the value unconverted: a warning otherwise)
+    strict_units: bool = False
     record_every: int = 1
     replace: dict = field(default_factory=dict)  # instance -> FMU path (relative to file)
     ports: dict = field(default_factory=dict)  # "instance.connector" -> PortEntry or variable
@@ -392,6 +400,7 @@ def load_scenario(path) -> Scenario:
             raise ScenarioError(f"{path}{_line_of(text, key)}: start value '{key}' = {value} "
                                 "is not finite")
     for key, items in (("variables", out.get("variables", [])),
+                       ("outputs", data.get("outputs", [])),
                        ("order", sim.get("order") or [])):
         if not all((isinstance(v, str) and v.strip()) or (key == "order" and _order_item(v))
                    for v in items):
@@ -434,6 +443,8 @@ def load_scenario(path) -> Scenario:
         link_lengths_given="link_lengths" in init,
         start_values=dict(data.get("start_values", {})),
         output_variables=list(out.get("variables", [])),
+        outputs=list(data.get("outputs", [])),
+        strict_units=data.get("strict_units", False),
         record_every=int(out.get("record_every", 1)),
         replace={k: str((path.parent / v).resolve()) for k, v in data.get("replace", {}).items()},
         ports=ports,

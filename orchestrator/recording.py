@@ -1,0 +1,63 @@
+"""What a run records: the names the user gives, else a default as fmpy's.
+
+A scenario's ``outputs`` (and ``--record PATTERN``, repeatable) name system connectors and
+component variables ``instance.variable``, with ``*`` and ``?`` as in shell patterns
+(``arm.q1``, ``motor.*``, ``*.tau*``); a pattern that matches nothing is refused by name.
+Given names, the component variables recorded are those and no others (system connectors
+and the controller's commands and signals stay: the metrics read them). Without names, a
+system with system output connectors records its connectors (as before); one without
+(most SSDs written elsewhere connect their FMUs to each other only) records every
+component output, as fmpy's simulate_fmu records every output of an FMU.
+Columns of component variables are named ``instance.variable``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fnmatch import fnmatchcase
+
+from .errors import ScenarioError
+from .slave import close_matches
+
+#: variable types the bus can read into a results column
+RECORDABLE_TYPES = ("Real", "Float64", "Float32")
+READABLE = ("output", "local", "parameter", "calculatedParameter")  # the bus reads no input
+
+
+@dataclass
+class Recording:
+    extra: list[str]  # component variables the bus reads for the recording only
+    keep: set[str] | None  # instance.variable columns kept (None: every one read)
+
+
+def _candidates(slaves) -> list[str]:
+    return [f"{inst}.{v.name}" for inst, s in slaves.items()
+            for v in s.model_description.modelVariables
+            if v.causality in READABLE and v.type in RECORDABLE_TYPES]
+
+
+def plan_recording(scenario, system, slaves) -> Recording:
+    """What to read and keep for the recording (module docstring)."""
+    where = scenario.path or system.where or "run"
+    candidates = _candidates(slaves)
+    connectors = list(system.connectors)
+    if scenario.outputs:
+        extra, keep = [], set()
+        for pattern in scenario.outputs:
+            hits = [c for c in candidates if fnmatchcase(c, pattern)]
+            named = [c for c in connectors if fnmatchcase(c, pattern)]
+            if not hits and not named:
+                raise ScenarioError(
+                    f"{where}: outputs: '{pattern}' matches no system connector and no "
+                    "readable Real component variable (instance.variable)"
+                    + close_matches(pattern, candidates + connectors))
+            for c in hits:
+                if c not in keep:
+                    keep.add(c)
+                    extra.append(c)
+        return Recording(extra, keep)
+    if any(kind == "output" for kind in system.connectors.values()):
+        return Recording([], None)
+    return Recording([f"{inst}.{v.name}" for inst, s in slaves.items()
+                      for v in s.model_description.modelVariables
+                      if v.causality == "output" and v.type in RECORDABLE_TYPES], None)
