@@ -122,8 +122,11 @@ def _set_one(link, t0):
 def make_inputs_consistent(bus, t0: float) -> dict:
     """Set every connected input from its source, in Initialization Mode (module
     docstring); each port's input array must hold the FMU's current inputs
-    (Port.load_inputs) first. Returns what it did: the loops and their iterations."""
+    (Port.load_inputs) first. Returns what it did: the loops and their iterations, and
+    each input it changed, [start value, consistent value]."""
     loops = []
+    start = {(p.name, n): p.in_buf[i] for p in bus.ports.values()
+             for i, n in enumerate(p.in_names)}
     for links, loop in initialization_plan(bus):
         if not loop:
             _set_one(links[0], t0)
@@ -149,4 +152,9 @@ def make_inputs_consistent(bus, t0: float) -> dict:
                 f"input still changes by {worst:.3g} (relative; tolerance {TOLERANCE:g}, at "
                 f"most {MAX_ITERATIONS} iterations); break the loop (a component without "
                 "direct feedthrough in it) or change its gains")
-    return {"loops": loops}
+    # the inputs whose start value the connections changed: what the t0 row would have
+    # shown without this (run.json records it)
+    changed = {f"{p.name}.{n}": [start[(p.name, n)], p.in_buf[i]] for p in bus.ports.values()
+               for i, n in enumerate(p.in_names) if p.in_buf[i] != start[(p.name, n)]}
+    return {"loops": loops, "inputs_changed": changed,
+            "tolerance": TOLERANCE, "max_iterations": MAX_ITERATIONS}

@@ -47,9 +47,12 @@ def _description(name, guid, variables, outputs, initial_unknowns):
             "  </ModelStructure>\n</fmiModelDescription>\n")
 
 
-def feedthrough(unit=None):
+def feedthrough(unit=None, variability=None, unit_out=None):
+    """`unit`: of r_in and (unless `unit_out`) r_out; `variability` "discrete": r_out
+    declared sampled."""
     v = [_var("r_in", 0, "input", "Real", 0.0, unit=unit),  # 1
-         _var("r_out", 1, "output", "Real", initial="calculated", unit=unit),  # 2
+         _var("r_out", 1, "output", "Real", initial="calculated", unit=unit_out or unit,
+              variability=variability),  # 2
          _var("k", 2, "parameter", "Real", 1.0),  # 3
          _var("c", 3, "parameter", "Real", 0.0),  # 4
          _var("i_in", 0, "input", "Integer", 0),  # 5
@@ -84,13 +87,25 @@ MODELS = {"Feedthrough": ("feedthrough.h", feedthrough),
           "Stopper": ("stopper.h", stopper)}
 
 
+#: the same binaries under other model descriptions: name -> (model, description)
+VARIANTS = {"FeedthroughVolt": ("Feedthrough", lambda: feedthrough(unit="V")),
+            "FeedthroughSampled": ("Feedthrough", lambda: feedthrough(variability="discrete")),
+            # a power bond for ecco: torque out of one, speed out of the other
+            "TorqueOut": ("Feedthrough", lambda: feedthrough(unit="rad/s", unit_out="N.m")),
+            "SpeedOut": ("Feedthrough", lambda: feedthrough(unit="N.m", unit_out="rad/s"))}
+
+
 def build(out: Path) -> dict[str, Path]:
     """Every model compiled into `out`; raises CompileError (missing_compiler) without one."""
     from robocosim.fmus.cfmu import build_c_fmu
 
-    return {name: build_c_fmu(SOURCES / header, describe(), name, Path(out) / f"{name}.fmu",
-                              skeleton=SOURCES / "std_fmu.c")
-            for name, (header, describe) in MODELS.items()}
+    built = {name: build_c_fmu(SOURCES / header, describe(), name, Path(out) / f"{name}.fmu",
+                               skeleton=SOURCES / "std_fmu.c")
+             for name, (header, describe) in MODELS.items()}
+    for name, (model, describe) in VARIANTS.items():
+        built[name] = build_c_fmu(SOURCES / MODELS[model][0], describe(), model,
+                                  Path(out) / f"{name}.fmu", skeleton=SOURCES / "std_fmu.c")
+    return built
 
 
 def write_ssd(folder: Path, components: dict[str, Path], connections, *, stop=1.0, step=0.1,
