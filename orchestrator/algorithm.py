@@ -37,7 +37,12 @@ class StepDiscarded(StepFailure):
 
 def discarded(port, t: float) -> StepDiscarded:
     """What a discarded step from t means, from the FMU's status queries."""
+    from .slave import errors_logged
+
     terminated, last = port.slave.stop_status(t)
+    if terminated and errors_logged.get(port.name):  # an error, whatever the flag says
+        return StepDiscarded(f"{port.slave.describe_failure('fmi2DoStep', DISCARD)} at "
+                             f"t = {t:.10g} s", port.name, last, False)
     if terminated:
         return StepDiscarded(f"{port.name} ended the simulation at t = {last:.10g} s "
                              f"(fmi{port.slave.fmi_version[0]}Terminated in the step from "
@@ -188,7 +193,7 @@ class RefinedJacobiAlgorithm:
                 if not p.slave.capabilities.canInterpolateInputs:
                     continue
                 slots = [(j, di) for j, (dst, di, *_rest) in enumerate(self.transfers)
-                         if dst is p.in_buf]
+                         if dst is p.in_buf and p.in_kinds[di] == "Real"]  # no Integer
                 if not slots:
                     continue
                 n = len(slots)

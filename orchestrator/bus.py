@@ -44,6 +44,51 @@ def keeping_gil(fn):
     return held
 
 
+def _port_arrays(slave, names):
+    import ctypes
+
+    vrs = (ctypes.c_uint * len(names))(*[slave.variable(n).valueReference for n in names])
+    return vrs, (ctypes.c_double * len(names))()
+
+
+def discrete_port(slave, names, kinds, real_call, which: str):
+    """A get or set of the port's values in FMI 2.0's shape f(c, vrs, n, values) over
+    its Real and discrete variables: each kind by its own FMI function, the discrete
+    values carried as doubles (Booleans as 0 and 1). Returns the worst status."""
+    import ctypes
+
+    groups = []  # (indices into the port, vrs, ctypes values, call, kind)
+    for kind in dict.fromkeys(kinds):
+        idx = [j for j, k in enumerate(kinds) if k == kind]
+        vrs = (ctypes.c_uint * len(idx))(*[slave.variable(names[j]).valueReference
+                                           for j in idx])
+        if kind == "Real":
+            values, call = (ctypes.c_double * len(idx))(), real_call
+        else:
+            get, set_, ctype = slave.discrete_functions(kind)
+            values, call = (ctype * len(idx))(), (get if which == "get" else set_)
+        groups.append((idx, vrs, values, call, kind))
+
+    if which == "get":
+        def port_call(component, _vrs, _n, buf):
+            worst = 0
+            for idx, vrs, values, call, _kind in groups:
+                worst = max(worst, call(component, vrs, len(idx), values))
+                for m, j in enumerate(idx):
+                    buf[j] = float(values[m])  # a Boolean as 1.0 or 0.0
+            return worst
+    else:
+        def port_call(component, _vrs, _n, buf):
+            worst = 0
+            for idx, vrs, values, call, kind in groups:
+                for m, j in enumerate(idx):
+                    values[m] = (buf[j] if kind == "Real" else buf[j] != 0.0
+                                 if kind == "Boolean" else int(round(buf[j])))
+                worst = max(worst, call(component, vrs, len(idx), values))
+            return worst
+    return port_call
+
+
 @dataclass
 class Port:
     """One slave's side of the bus."""
@@ -61,8 +106,20 @@ class Port:
         if self.holds_gil:  # its every call takes the GIL: keep it over the call
             self.get, self.set, self.do_step = (keeping_gil(f) for f in (self.get, self.set,
                                                                           self.do_step))
-        self.out_vrs, self.out_buf = s.real_port(self.out_names)
-        self.in_vrs, self.in_buf = s.real_port(self.in_names)
+        self.out_kinds = [s.signal_kind(n) for n in self.out_names]
+        self.in_kinds = [s.signal_kind(n) for n in self.in_names]
+        #: Integer and Boolean signals ride in the Real arrays as exact whole numbers
+        #: (|n| < 2**53), read and written by their own FMI functions (discrete_port)
+        self.discrete = any(k != "Real" for k in self.out_kinds + self.in_kinds)
+        self.out_vrs, self.out_buf = _port_arrays(s, self.out_names)
+        self.in_vrs, self.in_buf = _port_arrays(s, self.in_names)
+        self.get_inputs = self.get  # reads the input array (load_inputs)
+        if any(k != "Real" for k in self.in_kinds):
+            self.get_inputs = discrete_port(s, self.in_names, self.in_kinds, self.get, "get")
+        if any(k != "Real" for k in self.out_kinds):
+            self.get = discrete_port(s, self.out_names, self.out_kinds, self.get, "get")
+        if any(k != "Real" for k in self.in_kinds):
+            self.set = discrete_port(s, self.in_names, self.in_kinds, self.set, "set")
         self.n_out, self.n_in = len(self.out_names), len(self.in_names)
         self.out_np = np.ctypeslib.as_array(self.out_buf) if self.n_out else np.zeros(0)
         self.in_np = np.ctypeslib.as_array(self.in_buf) if self.n_in else np.zeros(0)
@@ -70,7 +127,7 @@ class Port:
     def load_inputs(self):
         """Fill the input array with the FMU's current input values (its start values)."""
         if self.n_in:
-            status = self.get(self.component, self.in_vrs, self.n_in, self.in_buf)
+            status = self.get_inputs(self.component, self.in_vrs, self.n_in, self.in_buf)
             if status > 1:
                 self.slave._check("fmi2GetReal of inputs", status)
 

@@ -113,6 +113,13 @@ class Execution:
         # a Gauss-Seidel order with a stage of several instances: the Python stepper's
         staged = sc.algorithm == "gauss-seidel" and any(isinstance(n, list)
                                                         for n in sc.order or [])
+        discrete = [p.name for p in self.bus.ports.values() if p.discrete]
+        if discrete:  # Integer/Boolean signals: their FMI calls are Python's (bus.py)
+            if self.stepper_choice == "native":
+                raise ScenarioError(f"the native stepper exchanges Real signals only, and "
+                                    f"{', '.join(discrete)} exchange Integer or Boolean ones; "
+                                    "use --stepper python (or auto)")
+            self.stepper_choice = "python"
         if sc.algorithm not in ("jacobi", "gauss-seidel"):  # the native stepper runs these two
             if self.stepper_choice == "native":
                 raise ScenarioError(f"the native stepper does not run algorithm "

@@ -101,11 +101,17 @@ class TimeSeriesRecorder(Observer):
         self._columns = [0]
         offset = {key: 1 + j for j, key in enumerate(raw_names)}
         aliased = set()
+        boolean = {(p.name, v) for p in bus.ports.values()
+                   for v, kind in zip(p.out_names, getattr(p, "out_kinds", ()))
+                   if kind == "Boolean"}
+        booleans = set()  # names of Boolean columns: written True/False, as fmpy writes them
         for name, (src, si, f, o) in bus.measurement_sources.items():
             port = next(p for p in bus.ports.values() if p.out_buf is src)
             self._names.append(name)
             self._columns.append((offset[(port.name, port.out_names[si])], f, o))
             aliased.add((port.name, port.out_names[si]))
+            if (port.name, port.out_names[si]) in boolean:
+                booleans.add(name)
         keep = getattr(getattr(execution, "recording", None), "keep", None)
         extra = set(execution.scenario.output_variables)
         for key in raw_names:
@@ -113,6 +119,8 @@ class TimeSeriesRecorder(Observer):
             if key not in aliased and (keep is None or name in keep or name in extra):
                 self._names.append(name)  # recording.py: what the user named, if anything
                 self._columns.append(offset[key])
+                if key in boolean:
+                    booleans.add(name)
         width = 1 + len(raw_names)
         c = execution.controller
         if c is not None:
@@ -130,6 +138,9 @@ class TimeSeriesRecorder(Observer):
                             if dst is p.in_buf and name not in self._names:
                                 self._names.append(name)  # target = f u + o
                                 self._columns.append((width + di, 1.0 / f, -o / f))
+                                if getattr(p, "in_kinds", ["Real"] * (di + 1))[di] \
+                                        == "Boolean":
+                                    booleans.add(name)
                     width += p.n_in
         self.plan = self._plan(execution, n_steps, max(width, len(self._names)))
         rows = self._rows_for(n_steps)
@@ -145,7 +156,8 @@ class TimeSeriesRecorder(Observer):
         self._last_flush = time.monotonic()
         if self.stream_to is not None:
             self._writer = CsvStreamWriter(
-                self.stream_to, ",".join(f'"{n}"' for n in self._names) + "\n")
+                self.stream_to, ",".join(f'"{n}"' for n in self._names) + "\n",
+                [j for j, n in enumerate(self._names) if n in booleans])
         self.native_spec = self._layout(width)
         self.native_records = False
 
@@ -276,10 +288,11 @@ class CsvStreamWriter:
     so the file holds whole rows; :attr:`failure` then says which file, why, and from
     which time on the rows are missing, and later blocks are dropped."""
 
-    def __init__(self, path: Path, header: str):
+    def __init__(self, path: Path, header: str, booleans=()):
         import queue
         import threading
 
+        self.booleans = tuple(booleans)  # columns written True/False (fmpy.util.write_csv)
         self.path = Path(path)
         self.file = open(path, "wb", buffering=0)
         self.file.write(header.encode())
@@ -300,7 +313,7 @@ class CsvStreamWriter:
                 return
             if self.failure is not None:
                 continue
-            data = memoryview(format_rows(table))
+            data = memoryview(format_rows(table, self.booleans))
             done = 0
             try:
                 while done < len(data):  # an unbuffered write may take part of the block
@@ -329,9 +342,16 @@ class CsvStreamWriter:
         self.file.close()
 
 
-def format_rows(table) -> bytes:
-    """Rows of a float64 table as CSV lines, each value "%.16g" (NaN as "nan")."""
+def format_rows(table, booleans=()) -> bytes:
+    """Rows of a float64 table as CSV lines, each value "%.16g" (NaN as "nan"); the
+    columns `booleans` as True or False, as fmpy.util.write_csv writes a Boolean."""
     from .native import format_csv
+
+    if booleans:
+        flags = set(booleans)
+        return "".join(",".join(("True" if v else "False") if j in flags else f"{v:.16g}"
+                                for j, v in enumerate(row)) + "\n"
+                       for row in table.tolist()).encode()
 
     text = format_csv(table)
     if text is None:  # no native library: Python's % gives the same text

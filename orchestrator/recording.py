@@ -19,8 +19,8 @@ from fnmatch import fnmatchcase
 from .errors import ScenarioError
 from .slave import close_matches
 
-#: variable types the bus can read into a results column
-RECORDABLE_TYPES = ("Real", "Float64", "Float32")
+#: variable types the bus can read into a results column (bus.discrete_port)
+RECORDABLE_TYPES = ("Real", "Float64", "Integer", "Int32", "Int64", "Enumeration", "Boolean")
 READABLE = ("output", "local", "parameter", "calculatedParameter")  # the bus reads no input
 
 
@@ -49,7 +49,7 @@ def plan_recording(scenario, system, slaves) -> Recording:
             if not hits and not named:
                 raise ScenarioError(
                     f"{where}: outputs: '{pattern}' matches no system connector and no "
-                    "readable Real component variable (instance.variable)"
+                    "readable Real, Integer or Boolean component variable (instance.variable)"
                     + close_matches(pattern, candidates + connectors))
             for c in hits:
                 if c not in keep:

@@ -29,6 +29,10 @@ _LEVELS = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, loggi
 
 #: the last messages each instance logged, to explain a failing call
 recent_messages: dict[str, deque] = defaultdict(lambda: deque(maxlen=5))
+#: how many messages of status error or fatal each instance logged: a discarded step with
+#: fmi2Terminated after one is a failure, not the FMU's end (pythonfmu reports every
+#: refused step so)
+errors_logged: dict[str, int] = defaultdict(int)
 
 
 #: what pythonfmu logs after the exception's own message (nothing a user needs)
@@ -41,6 +45,7 @@ def _log_message(env, instance_name, status, category, message):
     level = _LEVELS[status] if 0 <= status < len(_LEVELS) else logging.ERROR
     if status >= ERROR:  # the failing call's one-line error quotes it (describe_failure)
         level = logging.DEBUG
+        errors_logged[name] += 1
     logging.getLogger(f"robocosim.fmu.{name}").log(level, "%s", text)
     if status >= WARNING and not (text.startswith(_PYTHONFMU_TRAILER) and recent_messages[name]):
         recent_messages[name].append(text)
@@ -149,6 +154,7 @@ class Fmi2Slave:
         self.path = Path(path)
         self.name = instance_name
         recent_messages.pop(instance_name, None)  # messages of an earlier instance of that name
+        errors_logged.pop(instance_name, None)
         self.model_description = md = check_fmu(self.path)
         self.variables = {v.name: v for v in md.modelVariables}
         self.capabilities = md.coSimulation
@@ -190,6 +196,29 @@ class Fmi2Slave:
         except KeyError:
             raise ScenarioError(f"{self.name}: no variable '{name}' in {self.path.name}"
                                 + close_matches(name, self.variables)) from None
+
+    #: kind -> (getter, setter, ctypes element) of the FMI functions of a discrete signal
+    _DISCRETE = {"Integer": ("fmi2GetInteger", "fmi2SetInteger", ctypes.c_int),
+                 "Enumeration": ("fmi2GetInteger", "fmi2SetInteger", ctypes.c_int),
+                 "Boolean": ("fmi2GetBoolean", "fmi2SetBoolean", ctypes.c_int)}
+    _REAL_KINDS = ("Real", "Float64")
+
+    def signal_kind(self, name: str) -> str:
+        """'Real', or the discrete type of a variable the bus can carry; else refused."""
+        v = self.variable(name)
+        if v.type in self._REAL_KINDS:
+            return "Real"
+        if v.type in self._DISCRETE:
+            return v.type
+        raise ScenarioError(f"{self.name}.{name} is {v.type}: robocosim exchanges Real, "
+                            f"{', '.join(k for k in self._DISCRETE if k != 'Enumeration')} "
+                            "and Enumeration signals, not strings or binaries")
+
+    def discrete_functions(self, kind: str):
+        """(get, set, ctypes element) of `kind`, FMI 2.0's shapes: f(c, vrs, n, values)."""
+        get, set_, ctype = self._DISCRETE[kind]
+        f = self._fmu._functions
+        return f[get], f[set_], ctype
 
     def real_port(self, names):
         """(value references, values) ctypes arrays for the Real variables `names`."""
@@ -360,6 +389,7 @@ class Fmi3Slave(Fmi2Slave):
         self.path = Path(path)
         self.name = instance_name
         recent_messages.pop(instance_name, None)
+        errors_logged.pop(instance_name, None)
         self.model_description = md = check_fmu(self.path)
         self.variables = {v.name: v for v in md.modelVariables}
         self.capabilities = md.coSimulation
@@ -404,6 +434,20 @@ class Fmi3Slave(Fmi2Slave):
         self.fatal = False
         self.values_set: set[str] = set()
         self._times = (0.0, None)
+
+    _DISCRETE = {"Int32": ("fmi3GetInt32", "fmi3SetInt32", ctypes.c_int32),
+                 "Int64": ("fmi3GetInt64", "fmi3SetInt64", ctypes.c_int64),
+                 "Enumeration": ("fmi3GetInt64", "fmi3SetInt64", ctypes.c_int64),
+                 "Boolean": ("fmi3GetBoolean", "fmi3SetBoolean", ctypes.c_bool)}
+
+    def discrete_functions(self, kind: str):
+        """FMI 3.0's getters and setters take the number of values too: bound here to
+        FMI 2.0's shapes."""
+        get, set_, ctype = self._DISCRETE[kind]
+        f = self._fmu._functions
+        g, s = f[get], f[set_]
+        return (lambda c, vrs, n, values: g(c, vrs, n, values, n),
+                lambda c, vrs, n, values: s(c, vrs, n, values, n), ctype)
 
     def setup(self, start_time: float, stop_time: float | None = None):
         self._times = (start_time, stop_time)

@@ -293,8 +293,8 @@ def _transformation(c, where: str, notes: list) -> tuple[float, float, bool]:
         name = _local(t)
         if name in MAP_TRANSFORMATIONS:
             raise SystemError_(f"{_at(where, t)}: ssc:{name} on connection "
-                               f"{_endpoints_text(c)} is not supported (robocosim exchanges "
-                               "Real values only; only ssc:LinearTransformation is honoured)")
+                               f"{_endpoints_text(c)} is not supported (only "
+                               "ssc:LinearTransformation, on Real connections, is honoured)")
         if name == "LinearTransformation":
             if found is not None:
                 raise SystemError_(f"{_at(where, t)}: connection {_endpoints_text(c)} has two "
@@ -582,7 +582,10 @@ def check_connections(system: SystemStructure, variables: dict[str, dict]) -> No
         raise SystemError_(problems[0])
 
 
-_REAL = {"Float64": "Real", "Float32": "Real"}  # FMI 3.0 names of FMI 2.0's Real
+#: FMI 3.0 names of FMI 2.0's Real and Integer (the bus carries Int32 and Int64)
+_REAL = {"Float64": "Real", "Float32": "Real", "Int32": "Integer", "Int64": "Integer"}
+#: the signal types the bus carries (bus.discrete_port): Integer and Boolean as whole numbers
+CARRIED = ("Real", "Integer", "Boolean", "Enumeration")
 
 
 def connection_problems(system: SystemStructure, variables: dict[str, dict]) -> list[str]:
@@ -649,7 +652,12 @@ def connection_problems(system: SystemStructure, variables: dict[str, dict]) -> 
         if start_type != end_type:
             problems.append(f"{at(c)}: connection {c.start} -> {c.end} joins {start_type} "
                             f"to {end_type}")
-        elif start_type != "Real":
+        elif start_type not in CARRIED:
             problems.append(f"{at(c)}: connection {c.start} -> {c.end} is {start_type}; "
-                            "robocosim exchanges Real signals only")
+                            "robocosim exchanges Real, Integer, Boolean and Enumeration "
+                            "signals")
+        elif start_type != "Real" and c.transformed:
+            problems.append(f"{at(c)}: connection {c.start} -> {c.end} is {start_type} and "
+                            "has a LinearTransformation, which SSP 1.0 defines for Real "
+                            "connections only: remove it (the value passes as it is)")
     return problems

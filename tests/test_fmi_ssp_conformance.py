@@ -140,7 +140,7 @@ def test_a_chain_of_feedthrough_blocks_starts_consistent_as_the_reference_master
     links = [("A.r_out", "B.r_in"), ("B.r_out", "C.r_in", -4.0, -0.25)]
     values = {"A.r_in": 1.0}
     system = std_fmus.write_ssd(tmp_path / "chain", comps, links, stop=0.5, values=values)
-    result = run(system, stepper)
+    result = run(system, stepper, outputs=["*.r_out"])  # Real only: the native stepper's
     assert result.completed
     first = result.results[0]
     assert (first["B.r_out"], first["C.r_out"]) == (1.0, -4.25)  # not the start value 0
@@ -220,7 +220,9 @@ def test_an_fmu_that_ends_the_simulation_ends_the_run_complete_as_fmpy_does(
 
     system = std_fmus.write_ssd(tmp_path / "stop", {"S": std["Stopper"]}, [], stop=1.5)
     out = tmp_path / "out"
-    done = cli("run", system, "--no-plots", "--stepper", stepper, "--output-dir", out)
+    # the native stepper carries Real signals only: the Integer count stays out of its run
+    record = ["--record", "S.y"] if stepper == "native" else []
+    done = cli("run", system, "--no-plots", "--stepper", stepper, "--output-dir", out, *record)
     assert done.returncode == 0, done.stderr
     assert "S ended the simulation at t = 0.95 s" in done.stderr
     metrics = json.loads((out / "metrics.json").read_text())
@@ -230,6 +232,8 @@ def test_an_fmu_that_ends_the_simulation_ends_the_run_complete_as_fmpy_does(
     fmpys = simulate_fmu(str(std["Stopper"]), stop_time=1.5, output_interval=H)
     np.testing.assert_allclose(ours["time"], fmpys["time"], rtol=0, atol=1e-15)
     np.testing.assert_allclose(ours["Sy"], fmpys["y"], rtol=0, atol=1e-15)  # last row: 0.95
+    if stepper == "python":  # the Integer output, as fmpy records it
+        assert list(ours["Scount"]) == list(fmpys["count"])
 
 
 def test_a_discard_without_termination_stops_the_run_naming_the_last_successful_time(
@@ -251,7 +255,7 @@ def test_an_ssd_without_system_outputs_records_every_component_output(std, tmp_p
     comps = {n: std["Feedthrough"] for n in "AB"}
     system = std_fmus.write_ssd(tmp_path / "s", comps, [("A.r_out", "B.r_in")], stop=0.2)
     names = run(system).results.dtype.names
-    assert names == ("time", "A.r_out", "B.r_out")
+    assert names == ("time", "A.r_out", "A.i_out", "A.b_out", "B.r_out", "B.i_out", "B.b_out")
 
 
 def test_record_patterns_choose_the_columns(std, tmp_path):
@@ -259,7 +263,8 @@ def test_record_patterns_choose_the_columns(std, tmp_path):
     system = std_fmus.write_ssd(tmp_path / "s", comps, [("A.r_out", "B.r_in")], stop=0.2,
                                 values={"A.r_in": 1.5})
     result = run(system, outputs=["B.*", "A.k"])
-    assert set(result.results.dtype.names) == {"time", "A.k", "B.r_out", "B.k", "B.c"}
+    assert set(result.results.dtype.names) == {"time", "A.k", "B.r_out", "B.k", "B.c",
+                                               "B.i_out", "B.di", "B.b_out", "B.invert"}
     assert list(result.results["B.r_out"]) == [1.5, 1.5, 1.5]
     done = cli("run", system, "--no-plots", "--output-dir", tmp_path / "o",
                "--record", "C.*")
@@ -308,3 +313,71 @@ def test_implicit_refuses_a_discrete_output_that_feeds_an_input(std, tmp_path):
                "--output-dir", tmp_path / "o")
     assert done.returncode != 0
     assert "its output(s) r_out feeding other components are discrete" in done.stderr
+
+
+# -- 6. Integer and Boolean signals -----------------------------------------------------
+def test_integer_and_boolean_signals_pass_through_connections_and_system_connectors(
+        std, tmp_path):
+    """mode (Integer) and enable (Boolean) in, through A to B, out as count and flag:
+    count = mode + di_A + di_B, flag = enable xor invert_B, from the t0 row on."""
+    comps = {"A": std["Feedthrough"], "B": std["Feedthrough"]}
+    links = [("mode", "A.i_in"), ("enable", "A.b_in"), ("A.i_out", "B.i_in"),
+             ("A.b_out", "B.b_in"), ("B.i_out", "count"), ("B.b_out", "flag")]
+    connectors = [("mode", "input", "Integer"), ("enable", "input", "Boolean"),
+                  ("count", "output", "Integer"), ("flag", "output", "Boolean")]
+    system = std_fmus.write_ssd(tmp_path / "s", comps, links, stop=0.3,
+                                system_connectors=connectors,
+                                values={"A.di": 2, "B.di": -10, "B.invert": True})
+    out = tmp_path / "out"
+    done = cli("run", system, "--no-plots", "--output-dir", out, "--set", "mode=4",
+               "--set", "enable=true")
+    assert done.returncode == 0, done.stderr
+    lines = (out / "results.csv").read_text().splitlines()
+    assert lines[0] == '"time","count","flag","A.i_out","A.b_out","mode","enable"'
+    assert lines[1:] == [f"{t},-4,False,6,True,4,True" for t in ("0", "0.1", "0.2", "0.3")]
+    bad = cli("run", system, "--no-plots", "--output-dir", tmp_path / "o2", "--set",
+              "mode=4.5")
+    assert bad.returncode == 2 and "'4.5' is not a whole number" in bad.stderr
+
+
+def test_results_csv_writes_integers_and_booleans_as_fmpy_writes_them(std, tmp_path):
+    from fmpy import simulate_fmu
+    from fmpy.util import write_csv
+
+    system = std_fmus.write_ssd(tmp_path / "s", {"A": std["Feedthrough"]}, [], stop=0.3,
+                                values={"A.i_in": 3, "A.di": 4, "A.b_in": True,
+                                        "A.r_in": 0.1})
+    out = tmp_path / "out"
+    assert cli("run", system, "--no-plots", "--output-dir", out).returncode == 0
+    theirs = simulate_fmu(str(std["Feedthrough"]), stop_time=0.3, output_interval=H,
+                          start_values={"i_in": 3, "di": 4, "b_in": True, "r_in": 0.1})
+    write_csv(tmp_path / "fmpy.csv", theirs)
+    ours = [line.split(",") for line in (out / "results.csv").read_text().splitlines()]
+    ref = [line.split(",") for line in (tmp_path / "fmpy.csv").read_text().splitlines()]
+    assert [c.replace('"A.', '"') for c in ours[0]] == ref[0]
+    for mine, their in zip(ours[1:], ref[1:], strict=True):
+        assert float(mine[0]) == pytest.approx(float(their[0]), abs=1e-15)  # k h, printed
+        assert mine[1:] == their[1:]  # "0.1", "7", "True": the same text
+
+
+def test_the_native_stepper_hands_integer_signals_to_the_python_stepper(std, tmp_path):
+    comps = {"A": std["Feedthrough"], "B": std["Feedthrough"]}
+    system = std_fmus.write_ssd(tmp_path / "s", comps, [("A.i_out", "B.i_in")], stop=0.2,
+                                values={"A.i_in": 5})
+    auto = run(system, stepper="auto")
+    assert auto.stepper == "python" and list(auto.results["B.i_out"]) == [5, 5, 5]
+    done = cli("run", system, "--no-plots", "--stepper", "native",
+               "--output-dir", tmp_path / "o")
+    assert done.returncode == 2
+    assert "the native stepper exchanges Real signals only, and A, B exchange" in done.stderr
+
+
+@pytest.mark.parametrize("links, refusal", [
+    ([("A.i_out", "B.i_in", 2.0, 0.0)], "is Integer and has a LinearTransformation"),
+    ([("A.i_out", "B.r_in")], "connection A.i_out -> B.r_in joins Integer to Real"),
+])
+def test_what_the_bus_cannot_carry_is_refused_by_name(std, tmp_path, links, refusal):
+    comps = {"A": std["Feedthrough"], "B": std["Feedthrough"]}
+    system = std_fmus.write_ssd(tmp_path / "s", comps, links, stop=0.2)
+    done = cli("run", system, "--no-plots", "--output-dir", tmp_path / "o")
+    assert done.returncode == 2 and refusal in done.stderr
