@@ -58,8 +58,8 @@ TOOLS = ("robocosim, Python controller", "robocosim, controller FMU, plain Jacob
 
 # -- one tool, one run: (wall time [s], {signal: values at t_1 .. t_N}) ---------------
 def robocosim_run(scenario: str, steps: int):
-    from robocosim.orchestrator.execution import run_scenario
-    from robocosim.orchestrator.scenario import load_scenario
+    from robocosim.orchestrator.run.execution import run_scenario
+    from robocosim.orchestrator.system.scenario import load_scenario
 
     sc = load_scenario(SCENARIOS / scenario)
     sc.stop_time = steps * H
@@ -175,9 +175,9 @@ def ecos_clock():
 def run_on_clock(steps: int, clock) -> dict:
     """robocosim's plain-Jacobi run of sim2_closed_loop with each step's (t, h) from
     `clock(k, h)` instead of t0 + k h (Python stepper); signals at t_1 .. t_N."""
-    from robocosim.orchestrator.execution import Execution
-    from robocosim.orchestrator.observers import TimeSeriesRecorder
-    from robocosim.orchestrator.scenario import load_scenario
+    from robocosim.orchestrator.core.observers import TimeSeriesRecorder
+    from robocosim.orchestrator.run.execution import Execution
+    from robocosim.orchestrator.system.scenario import load_scenario
 
     class OnClock(Execution):
         def _instantiate(self):
@@ -321,10 +321,10 @@ def report(args) -> int:
 # -- the stable step of each coupling ------------------------------------------------
 def stable(scenario: str, h: float, stop: float) -> tuple[bool, dict]:
     """One run at step (and controller period) h, judged as the sweep judges it."""
-    from robocosim.orchestrator.execution import run_scenario
-    from robocosim.orchestrator.metrics import compute_metrics
-    from robocosim.orchestrator.scenario import load_scenario
+    from robocosim.orchestrator.outputs.metrics import compute_metrics
+    from robocosim.orchestrator.run.execution import run_scenario
     from robocosim.orchestrator.studies.sweep import Stability
+    from robocosim.orchestrator.system.scenario import load_scenario
 
     sc = load_scenario(SCENARIOS / scenario)
     steps = round(stop / h)  # a whole number of steps: the same end for every step

@@ -28,8 +28,8 @@ SCENARIO = HERE.parent / "scenarios" / "sim2_task_space.toml"
 
 
 def run(scenario, period, stop, algorithm, stepper, substeps=1):
-    from robocosim.orchestrator.execution import run_scenario
-    from robocosim.orchestrator.metrics import compute_metrics
+    from robocosim.orchestrator.outputs.metrics import compute_metrics
+    from robocosim.orchestrator.run.execution import run_scenario
 
     sc = scenario.copy(stop_time=stop, step_size=period / substeps, controller_period=period,
                        algorithm=algorithm)
@@ -41,7 +41,7 @@ def run(scenario, period, stop, algorithm, stepper, substeps=1):
 
 
 def reference(scenario, period, stop):
-    from robocosim.orchestrator.metrics import MetricsAccumulator
+    from robocosim.orchestrator.outputs.metrics import MetricsAccumulator
     from robocosim.orchestrator.studies.reference import run_reference
 
     ref = run_reference(scenario.copy(stop_time=stop, step_size=period,
@@ -56,8 +56,8 @@ def reference(scenario, period, stop):
 def main() -> int:
     import logging
 
-    from robocosim.orchestrator.scenario import load_scenario
     from robocosim.orchestrator.studies.sweep import Stability
+    from robocosim.orchestrator.system.scenario import load_scenario
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--stop-time", type=float, default=0.5)

@@ -14,7 +14,7 @@ import json
 import time
 
 from robocosim.fmus.build import build_all
-from robocosim.orchestrator.slave import Fmi2Slave
+from robocosim.orchestrator.core.slave import Fmi2Slave
 
 H = 1e-3
 PORTS = {

@@ -48,15 +48,15 @@ MIN_COST_TIME = 0.1
 
 
 def scenario(h, stop, algorithm="jacobi", implicit=None):
-    from robocosim.orchestrator.scenario import load_scenario
+    from robocosim.orchestrator.system.scenario import load_scenario
 
     return load_scenario(SIM2).copy(step_size=h, controller_period=h, stop_time=stop,
                                     algorithm=algorithm, implicit=dict(implicit or {}))
 
 
 def judge_cosim(name, h, stop):
-    from robocosim.orchestrator.execution import run_scenario
-    from robocosim.orchestrator.metrics import compute_metrics
+    from robocosim.orchestrator.outputs.metrics import compute_metrics
+    from robocosim.orchestrator.run.execution import run_scenario
     from robocosim.orchestrator.studies.sweep import Stability
 
     algorithm, implicit = CONFIGURATIONS[name]
@@ -66,7 +66,7 @@ def judge_cosim(name, h, stop):
 
 
 def judge_reference(h, stop):
-    from robocosim.orchestrator.metrics import MetricsAccumulator
+    from robocosim.orchestrator.outputs.metrics import MetricsAccumulator
     from robocosim.orchestrator.studies.reference import run_reference
     from robocosim.orchestrator.studies.sweep import Stability
 
@@ -120,8 +120,8 @@ def stable_steps(stop, rel_tol):
 
 
 def cost(stop, repeat):
-    from robocosim.orchestrator.execution import run_scenario
-    from robocosim.orchestrator.metrics import compute_metrics
+    from robocosim.orchestrator.outputs.metrics import compute_metrics
+    from robocosim.orchestrator.run.execution import run_scenario
 
     def wall(name, t_stop):
         algorithm, implicit = CONFIGURATIONS[name]
@@ -168,7 +168,7 @@ def main(argv=None) -> int:
     if args.repeat < 1 or not 0 < args.rel_tol < 1:
         p.error("--repeat is at least 1 and --rel-tol between 0 and 1")
     logging.getLogger("robocosim").setLevel(logging.ERROR)  # "not a whole number of steps"
-    from robocosim.orchestrator.jsonio import write_json
+    from robocosim.orchestrator.common.jsonio import write_json
 
     report = {"scenario": str(SIM2), "stop_time_s": args.stop_time,
               "cost_time_s": args.cost_time, "repeat": args.repeat,

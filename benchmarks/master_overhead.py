@@ -142,9 +142,9 @@ def time_robocosim(system, steps, repeat, record, stepper="native", chunk=None,
     controller; ``controller=True`` runs the probe controller at every step (the loop
     with a system output y: robocosim's controller loop, native/rcloop.c).
     """
-    from robocosim.orchestrator.execution import Execution
-    from robocosim.orchestrator.observers import TimeSeriesRecorder
-    from robocosim.orchestrator.scenario import Scenario
+    from robocosim.orchestrator.core.observers import TimeSeriesRecorder
+    from robocosim.orchestrator.run.execution import Execution
+    from robocosim.orchestrator.system.scenario import Scenario
 
     def scenario(n):
         if controller:
@@ -237,9 +237,9 @@ STRIDE = 1000  # trajectory samples for the cross-tool check
 
 
 def trajectory_robocosim(system, steps):
-    from robocosim.orchestrator.execution import Execution
-    from robocosim.orchestrator.observers import TimeSeriesRecorder
-    from robocosim.orchestrator.scenario import Scenario
+    from robocosim.orchestrator.core.observers import TimeSeriesRecorder
+    from robocosim.orchestrator.run.execution import Execution
+    from robocosim.orchestrator.system.scenario import Scenario
 
     sc = Scenario(path=None, system=system, stop_time=steps * H, step_size=H)
     r = Execution(sc, [TimeSeriesRecorder()]).run().results
@@ -344,9 +344,9 @@ TOOLS = {
     "naive fmpy loop": lambda sys_, n, r, setup: time_naive_fmpy(sys_, n, r),
 }
 def trajectory_robocosim_controlled(system, steps):
-    from robocosim.orchestrator.execution import Execution
-    from robocosim.orchestrator.observers import TimeSeriesRecorder
-    from robocosim.orchestrator.scenario import Scenario
+    from robocosim.orchestrator.core.observers import TimeSeriesRecorder
+    from robocosim.orchestrator.run.execution import Execution
+    from robocosim.orchestrator.system.scenario import Scenario
 
     sc = Scenario(path=None, system=Path(system) / "WithProbe.ssd", stop_time=steps * H,
                   step_size=H, controller=_probe_controller(), controller_period=H,

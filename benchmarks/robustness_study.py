@@ -46,7 +46,7 @@ def plan(stop_time, samples, controllers):
 
 
 def one(workers, stop_time, samples, controllers):
-    from robocosim.orchestrator.report import write_report
+    from robocosim.orchestrator.outputs.report import write_report
     from robocosim.orchestrator.studies.robustness import run_one, run_study
     from robocosim.orchestrator.studies.runner import make_client
 

@@ -33,7 +33,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 SIM2 = ROOT / "scenarios" / "sim2_task_space.toml"
-CLI = [sys.executable, "-m", "robocosim.orchestrator.cli"]
+CLI = [sys.executable, "-m", "robocosim.orchestrator.cli.main"]
 
 
 def _unoptimised():
@@ -61,8 +61,8 @@ def _unoptimised():
 
 def step_cost(stop_time: float, repeat: int) -> dict:
     import numpy as np
-    from robocosim.orchestrator.execution import run_scenario
-    from robocosim.orchestrator.scenario import load_scenario
+    from robocosim.orchestrator.run.execution import run_scenario
+    from robocosim.orchestrator.system.scenario import load_scenario
 
     sc = load_scenario(SIM2)
     sc.stop_time = stop_time
@@ -104,8 +104,9 @@ def process_time(repeat: int) -> dict:
                 times.append(time.perf_counter() - t0)
             out[f"run_process_{fmt}_s"] = min(times)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import robocosim.orchestrator.execution, "
-                        "robocosim.orchestrator.cli, robocosim.orchestrator.outputs"],
+        subprocess.run([sys.executable, "-c", "import robocosim.orchestrator.run.execution, "
+                        "robocosim.orchestrator.cli.main, "
+                        "robocosim.orchestrator.outputs.run_files"],
                        check=True)
         out["imports_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -117,10 +118,10 @@ def process_time(repeat: int) -> dict:
 MEMORY_CHILD = """
 import json, resource, sys
 from pathlib import Path
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.observers import TimeSeriesRecorder
-from robocosim.orchestrator.scenario import load_scenario
-from robocosim.orchestrator.metrics import compute_metrics
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.core.observers import TimeSeriesRecorder
+from robocosim.orchestrator.system.scenario import load_scenario
+from robocosim.orchestrator.outputs.metrics import compute_metrics
 sc = load_scenario(sys.argv[1]); sc.stop_time = float(sys.argv[2])
 rec = TimeSeriesRecorder(stream_to=Path(sys.argv[3]) / "results.csv", keep=True)
 r = run_scenario(sc, [rec])

@@ -19,8 +19,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-CHILD = ("import sys\nfrom robocosim.orchestrator.scenario import load_scenario\n"
-         "from robocosim.orchestrator.execution import run_scenario\n"
+CHILD = ("import sys\nfrom robocosim.orchestrator.system.scenario import load_scenario\n"
+         "from robocosim.orchestrator.run.execution import run_scenario\n"
          "sc = load_scenario(sys.argv[1]); sc.stop_time = float(sys.argv[2])\n"
          "assert run_scenario(sc).completed\n")
 

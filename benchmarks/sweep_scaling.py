@@ -37,7 +37,7 @@ def one(workers, runs, stop_time):
     client, cluster = make_client(workers=workers)
     try:
         warm = SweepPlan(SCENARIO, [1e-4], stop_time=0.01, margin=None).specs()[0]
-        client.run(lambda: __import__("robocosim.orchestrator.execution"))
+        client.run(lambda: __import__("robocosim.orchestrator.run.execution"))
         for f in [client.submit(run_one, warm, pure=False, key=f"warm-{i}")
                   for i in range(workers)]:
             f.result()  # FMUs loaded once in every worker

@@ -25,11 +25,11 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=8)
     ap.add_argument("--stop-time", type=float, default=0.01)
     args = ap.parse_args(argv)
-    from robocosim.orchestrator.execution import fit_or_refuse
-    from robocosim.orchestrator.scenario import load_scenario
+    from robocosim.orchestrator.run.execution import fit_or_refuse
     from robocosim.orchestrator.studies import worker_cache
     from robocosim.orchestrator.studies.sweep import SweepPlan, run_one
-    from robocosim.orchestrator.system import read_system
+    from robocosim.orchestrator.system.scenario import load_scenario
+    from robocosim.orchestrator.system.ssd import read_system
 
     spec = SweepPlan(HERE.parent / "scenarios" / "sim2_task_space.toml", [1e-4],
                      stop_time=args.stop_time).specs()[0]

@@ -38,10 +38,10 @@ HEAP_ERRORS = re.compile(r"corrupted|double free|free\(\): invalid|malloc\(\)|mu
 CHILD = r"""
 import shutil, sys
 from fmpy import extract
-from robocosim.orchestrator.pythonfmu_finaliser import Finaliser
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.fmu_check import check_fmu
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.core.pythonfmu_finaliser import Finaliser
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.core.fmu_check import check_fmu
+from robocosim.orchestrator.system.scenario import load_scenario
 
 runs, stop, no_fix = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3] == "1"
 if no_fix:  # the behaviour before the fix: leave the pythonfmu finaliser to exit()

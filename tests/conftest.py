@@ -26,7 +26,7 @@ def _missing_c_compiler() -> str:
 
 
 def _missing_native_stepper() -> str:
-    from robocosim.orchestrator.native import build_with_reason
+    from robocosim.orchestrator.core.native import build_with_reason
 
     why = build_with_reason()[1]
     return f"native stepper not built: {why}" if why else ""
@@ -89,7 +89,7 @@ def arm_fmu(fmus):
 @pytest.fixture
 def slave_factory():
     """Instantiate FMUs by path; every one is freed at the end of the test."""
-    from robocosim.orchestrator.slave import Fmi2Slave
+    from robocosim.orchestrator.core.slave import Fmi2Slave
 
     made = []
 

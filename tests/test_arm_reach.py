@@ -7,9 +7,9 @@ import math
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 

@@ -7,7 +7,7 @@ import pytest
 from conftest import ROOT, SCENARIOS, requires_c_compiler
 from robocosim.fmus.build import NOT_BUILT_SUFFIX
 from robocosim.orchestrator import native
-from robocosim.orchestrator.cli import main
+from robocosim.orchestrator.cli.main import main
 
 FMUS = ROOT / "fmus"
 

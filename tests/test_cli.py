@@ -4,8 +4,8 @@ import json
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.outputs import write_csv
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.outputs.run_files import write_csv
 
 
 def test_run_writes_results_metrics_and_plots_readable_by_fmpy(fmus, tmp_path, capsys):
@@ -75,8 +75,8 @@ def test_an_ssp_archive_with_its_fmus_inside_runs(fmus, tmp_path):
     import zipfile
 
     import numpy as np
-    from robocosim.orchestrator.execution import run_scenario
-    from robocosim.orchestrator.scenario import Scenario
+    from robocosim.orchestrator.run.execution import run_scenario
+    from robocosim.orchestrator.system.scenario import Scenario
 
     ssd = (SCENARIOS / "systems" / "motor_arm" / "SystemStructure.ssd").read_text()
     ssd = ssd.replace("../../../fmus/build/", "resources/")

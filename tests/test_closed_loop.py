@@ -25,10 +25,10 @@ import pytest
 from conftest import SCENARIOS, import_optional
 from robocosim.controllers import make_controller
 from robocosim.models.motor import MotorParameters, current_after_held_step
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import load_scenario
-from robocosim.orchestrator.system import read_system
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
+from robocosim.orchestrator.system.ssd import read_system
 from test_cross_tool import ECOS_NEEDS, _ecos_simulation
 
 SYSTEM = SCENARIOS / "systems" / "closed_loop"
@@ -198,8 +198,8 @@ def ecos_clock():
 def run_on_clock(scenario: str, steps: int, clock):
     """robocosim's own Jacobi run of `scenario` with each step's (t, h) from `clock(k, h)`
     instead of t0 + k h (Python stepper: the algorithm object is called every step)."""
-    from robocosim.orchestrator.execution import Execution
-    from robocosim.orchestrator.observers import TimeSeriesRecorder
+    from robocosim.orchestrator.core.observers import TimeSeriesRecorder
+    from robocosim.orchestrator.run.execution import Execution
 
     class OnClock(Execution):
         def _instantiate(self):

@@ -13,7 +13,7 @@ from robocosim.controllers import (
 )
 from robocosim.controllers.laws import TaskSpaceVoltageLaw
 from robocosim.controllers.params import Int
-from robocosim.orchestrator.cli import main
+from robocosim.orchestrator.cli.main import main
 
 
 class _WithAnInteger(TaskSpaceVoltageLaw):

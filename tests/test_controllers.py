@@ -8,9 +8,9 @@ from conftest import SCENARIOS
 from robocosim.controllers import make_controller
 from robocosim.controllers.robust import robust_term
 from robocosim.models.kinematics import fkine, jacob0
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.metrics import compute_metrics
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.outputs.metrics import compute_metrics
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
 
 
 def test_robust_term_forms():

@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT, SCENARIOS, write_ssd
-from robocosim.orchestrator.errors import ScenarioError
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import Scenario
+from robocosim.orchestrator.common.errors import ScenarioError
+from robocosim.orchestrator.run.execution import run_scenario
 from robocosim.orchestrator.studies.reference import cosim_error_mm, run_reference
+from robocosim.orchestrator.system.scenario import Scenario
 
 OPEN_LOOP = {"u1": 3.0, "u2": 1.0, "q2_start": 1.0}
 VENDOR = {"motor": str(ROOT / "fmus" / "build" / "VendorMotor.fmu")}

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import SCENARIOS, import_optional
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import Scenario
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import Scenario
 
 #: what ecospy's libecosc needs beyond the wheel
 ECOS_NEEDS = "it needs Debian's libtbb12 (apt-get install libtbb12)"

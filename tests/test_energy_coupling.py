@@ -14,12 +14,12 @@ import math
 import numpy as np
 import pytest
 from conftest import SCENARIOS, import_optional
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.energy import EccoAlgorithm, EccoParams, EnergyMeter
-from robocosim.orchestrator.execution import Execution, run_scenario
-from robocosim.orchestrator.observers import TimeSeriesRecorder
-from robocosim.orchestrator.scenario import Scenario, load_scenario
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.core.energy import EccoAlgorithm, EccoParams, EnergyMeter
+from robocosim.orchestrator.core.observers import TimeSeriesRecorder
+from robocosim.orchestrator.run.execution import Execution, run_scenario
 from robocosim.orchestrator.studies.reference import run_reference
+from robocosim.orchestrator.system.scenario import Scenario, load_scenario
 
 SYSTEM = SCENARIOS / "systems" / "motor_arm"
 BONDS = [["motor.tau1", "arm.qd1"], ["motor.tau2", "arm.qd2"]]
@@ -300,7 +300,7 @@ def test_ecco_state_save_and_restore_repeats_the_same_steps():
 
 def test_meter_reads_each_bond_in_si_units():
     """A bond side in rpm and mN.m (a vendor's) is converted to SI before the products."""
-    from robocosim.orchestrator.energy import Bond, _Side
+    from robocosim.orchestrator.core.energy import Bond, _Side
 
     rpm, mnm = 2 * math.pi / 60, 1e-3
     buf = {"e_out": [2000.0], "f_in": [60.0], "e_in": [2.0], "f_out": [2 * math.pi]}

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS
 from robocosim.fmus.build import validate
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
 
 pytest.importorskip("pythonfmu3")
 

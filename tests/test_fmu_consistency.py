@@ -9,9 +9,9 @@ import zipfile
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.errors import FmuError
-from robocosim.orchestrator.slave import open_slave
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common.errors import FmuError
+from robocosim.orchestrator.core.slave import open_slave
 
 DISAGREE = "the FMU's model description and its code disagree"
 

@@ -11,7 +11,7 @@ from robocosim.fmus.build import build_fmu, built_digest, source_digest, validat
 from robocosim.models import arm
 from robocosim.models.arm import ArmParameters
 from robocosim.models.disturbance import disturbance
-from robocosim.orchestrator.errors import FmuError
+from robocosim.orchestrator.common.errors import FmuError
 from scipy.integrate import solve_ivp
 
 P = ArmParameters()
@@ -157,7 +157,7 @@ def test_two_instances_of_each_fmu_run_in_one_process(motor_fmu, arm_fmu, slave_
 
 
 def test_non_physical_parameter_is_refused_at_initialization(motor_fmu, caplog):
-    from robocosim.orchestrator.slave import Fmi2Slave
+    from robocosim.orchestrator.core.slave import Fmi2Slave
 
     s = Fmi2Slave(motor_fmu, "bad_motor")
     try:
@@ -171,7 +171,7 @@ def test_non_physical_parameter_is_refused_at_initialization(motor_fmu, caplog):
 
 
 def test_non_finite_input_is_an_error_not_a_travelling_nan(motor_fmu):
-    from robocosim.orchestrator.slave import Fmi2Slave
+    from robocosim.orchestrator.core.slave import Fmi2Slave
 
     s = Fmi2Slave(motor_fmu, "nan_motor")
     try:

@@ -8,10 +8,10 @@ import zipfile
 import numpy as np
 import pytest
 from conftest import ROOT, SCENARIOS
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.errors import RobocosimError
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common.errors import RobocosimError
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
 
 VENDOR_FMU = ROOT / "fmus" / "build" / "VendorMotor.fmu"
 pytestmark = pytest.mark.usefixtures("vendor_fmu")  # skips without a C compiler

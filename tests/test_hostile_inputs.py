@@ -6,7 +6,7 @@ import zipfile
 
 import pytest
 from conftest import ROOT, SCENARIOS
-from robocosim.orchestrator.cli import main
+from robocosim.orchestrator.cli.main import main
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 VENDOR_FMU = ROOT / "fmus" / "build" / "VendorMotor.fmu"
@@ -144,9 +144,9 @@ def test_reference_runs_the_plant_the_cosimulation_ran(fmus, tmp_path):
 
 
 def test_reference_refuses_a_plant_whose_connections_are_transformed(fmus, tmp_path):
-    from robocosim.orchestrator.errors import ScenarioError
-    from robocosim.orchestrator.scenario import Scenario
+    from robocosim.orchestrator.common.errors import ScenarioError
     from robocosim.orchestrator.studies.reference import run_reference
+    from robocosim.orchestrator.system.scenario import Scenario
     from test_ssp_standard import TAU1, system_copy
 
     folder = system_copy(tmp_path, lambda t: t.replace(
@@ -157,8 +157,8 @@ def test_reference_refuses_a_plant_whose_connections_are_transformed(fmus, tmp_p
 
 
 def test_an_ssp_source_that_climbs_out_of_the_archive_is_refused(fmus, tmp_path):
-    from robocosim.orchestrator.errors import SystemError_
-    from robocosim.orchestrator.system import read_system
+    from robocosim.orchestrator.common.errors import SystemError_
+    from robocosim.orchestrator.system.ssd import read_system
     from test_ssp_standard import SHIPPED
 
     ssp = tmp_path / "out.ssp"
@@ -191,8 +191,8 @@ def test_two_names_setting_one_variable_to_different_values_are_refused(fmus, tm
 
 
 def test_an_unused_ssd_connector_still_names_its_fmu_variable(fmus, tmp_path):
-    from robocosim.orchestrator.fitting import fit_system
-    from robocosim.orchestrator.system import read_system
+    from robocosim.orchestrator.system.fitting import fit_system
+    from robocosim.orchestrator.system.ssd import read_system
     from test_ssp_standard import system_copy
 
     folder = system_copy(tmp_path, lambda t: t.replace(
@@ -254,9 +254,9 @@ def test_a_start_value_overriding_the_controller_s_initial_state_is_warned(fmus,
 
 @pytest.mark.usefixtures("vendor_fmu")
 def test_a_start_value_on_a_renamed_connector_is_converted_to_the_variable_s_unit(fmus):
-    from robocosim.orchestrator.fitting import fit_system
-    from robocosim.orchestrator.scenario import CommandLineValue, load_scenario
-    from robocosim.orchestrator.system import read_system
+    from robocosim.orchestrator.system.fitting import fit_system
+    from robocosim.orchestrator.system.scenario import CommandLineValue, load_scenario
+    from robocosim.orchestrator.system.ssd import read_system
 
     sc = load_scenario(SCENARIOS / "sim2_vendor_motor.toml")
     sc.start_values["motor.qd1"] = CommandLineValue("1.0")  # rad/s at the SSD's connector
@@ -266,7 +266,7 @@ def test_a_start_value_on_a_renamed_connector_is_converted_to_the_variable_s_uni
 
 
 def test_a_scenario_file_name_that_is_no_plain_name_still_loads(fmus, tmp_path):
-    from robocosim.orchestrator.scenario import load_scenario
+    from robocosim.orchestrator.system.scenario import load_scenario
 
     f = tmp_path / "run (copy).toml"
     f.write_text(scenario(tmp_path, lambda t: t.replace('name = "sim2_task_space"\n', ""))

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.metrics import MetricsAccumulator, compute_metrics
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.outputs.metrics import MetricsAccumulator, compute_metrics
+from robocosim.orchestrator.run.execution import run_scenario
 from robocosim.orchestrator.studies.reference import cosim_error_mm, run_reference
 from robocosim.orchestrator.studies.sweep import Stability
+from robocosim.orchestrator.system.scenario import load_scenario
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 
@@ -172,7 +172,7 @@ def test_stable_and_on_the_reference_where_jacobi_and_gauss_seidel_are_not(fmus)
 
 def test_an_fmu_that_does_not_restore_its_state_stops_the_run_at_the_first_step(
         fmus, monkeypatch):
-    from robocosim.orchestrator.slave import Fmi2Slave
+    from robocosim.orchestrator.core.slave import Fmi2Slave
 
     real = Fmi2Slave.set_state
     monkeypatch.setattr(Fmi2Slave, "set_state",  # the motor keeps what it has: part restored
@@ -187,7 +187,7 @@ def test_an_fmu_that_does_not_restore_its_state_stops_the_run_at_the_first_step(
 # -- the algorithm's own state, for branching a run ------------------------------------------
 
 def test_save_and_restore_state_branch_a_run_exactly(fmus):
-    from robocosim.orchestrator.execution import Execution
+    from robocosim.orchestrator.run.execution import Execution
 
     sc = sim2(stop=0.01)
     ex = Execution(sc, logging_on=False, stepper="python")

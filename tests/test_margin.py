@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.run.execution import run_scenario
 from robocosim.orchestrator.studies import margin as M
 from robocosim.orchestrator.studies.reference import cosim_plant, run_reference
 from robocosim.orchestrator.studies.sweep import SweepPlan, run_one
+from robocosim.orchestrator.system.scenario import load_scenario
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 
@@ -99,7 +99,7 @@ def test_a_loop_already_oscillating_is_not_called_stable(fmus):
     """The monolithic loop sampled at 0.5 ms oscillates from the start (its current error
     after 50 ms is over 1 A: the thresholds say unstable too); around that oscillation a kick
     decays, which would read as a positive margin. It is refused: no margin, so unstable."""
-    from robocosim.orchestrator.metrics import compute_metrics
+    from robocosim.orchestrator.outputs.metrics import compute_metrics
     from robocosim.orchestrator.studies.sweep import _reference_metrics
 
     sc = _sim2(5e-4, 0.1)

@@ -10,12 +10,12 @@ import pytest
 from conftest import SCENARIOS, STEPPERS, write_ssd
 from robocosim.controllers import registry
 from robocosim.controllers.laws import TaskSpaceVoltageLaw
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.errors import FmuError, ScenarioError, SystemError_
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.fmu_check import check_fmu
-from robocosim.orchestrator.scenario import Scenario, load_scenario
-from robocosim.orchestrator.system import check_connections, read_system
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common.errors import FmuError, ScenarioError, SystemError_
+from robocosim.orchestrator.core.fmu_check import check_fmu
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import Scenario, load_scenario
+from robocosim.orchestrator.system.ssd import check_connections, read_system
 
 
 def _rewrite_fmu(src: Path, dst: Path, edit_xml=None, drop=(), add=()):
@@ -101,7 +101,7 @@ def test_inconsistent_connections_are_refused(tmp_path, motor_fmu, arm_fmu, conn
 
 
 def test_type_mismatch_is_refused(tmp_path, motor_fmu, arm_fmu):
-    from robocosim.orchestrator.system import Connection, Endpoint
+    from robocosim.orchestrator.system.ssd import Connection, Endpoint
 
     system = read_system(write_ssd(tmp_path / "s.ssd", {"motor": motor_fmu, "arm": arm_fmu},
                                    [("motor.tau1", "arm.tau1")]))

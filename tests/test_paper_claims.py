@@ -2,9 +2,9 @@
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.metrics import compute_metrics
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.outputs.metrics import compute_metrics
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
 
 CASES = ("sim1_joint_space", "sim1_joint_space_no_robust", "sim2_task_space",
          "torque_rigid_arm", "torque_law_on_motors")

@@ -35,11 +35,11 @@ GLIBC_ERRORS = re.compile(r"corrupted|double free|free\(\): invalid|malloc\(\): 
 CHILD = r"""
 import shutil, sys
 from fmpy import extract
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.fmu_check import check_fmu
-from robocosim.orchestrator.scenario import load_scenario
-from robocosim.orchestrator.errors import FmuError
-from robocosim.orchestrator.slave import FATAL, Fmi2Slave
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.core.fmu_check import check_fmu
+from robocosim.orchestrator.system.scenario import load_scenario
+from robocosim.orchestrator.common.errors import FmuError
+from robocosim.orchestrator.core.slave import FATAL, Fmi2Slave
 
 runs, root, faulty, refusing = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4]
 for fmu in ("Motor", "TwoLinkArm") * 2:
@@ -132,7 +132,7 @@ def test_many_runs_exit_without_memory_errors_under_valgrind(built):
 
 @pytest.mark.parametrize("name", ["Motor", "Motor3"])
 def test_pythonfmu_finaliser_is_pending_until_the_instance_is_freed(fmus, name):
-    from robocosim.orchestrator.slave import open_slave
+    from robocosim.orchestrator.core.slave import open_slave
 
     if name not in fmus:
         pytest.skip(f"{name}.fmu not built (pythonfmu3 not installed)")
@@ -145,7 +145,7 @@ def test_pythonfmu_finaliser_is_pending_until_the_instance_is_freed(fmus, name):
 
 
 def test_an_fmu_without_the_finaliser_gets_no_call(fmus):
-    from robocosim.orchestrator.slave import open_slave
+    from robocosim.orchestrator.core.slave import open_slave
 
     if "VendorMotor" not in fmus:
         pytest.skip("the C vendor FMU is not built (no C compiler)")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from importlib import metadata
 
-from robocosim.orchestrator.provenance import PACKAGES, package_versions
+from robocosim.orchestrator.common.provenance import PACKAGES, package_versions
 
 
 def _metadata_version(name):

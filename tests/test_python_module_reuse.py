@@ -6,7 +6,7 @@ import shutil
 import zipfile
 
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
+from robocosim.orchestrator.cli.main import main
 
 
 def _rebuilt(fmu, tmp_path, extra: str):

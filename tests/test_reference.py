@@ -4,9 +4,9 @@ from pathlib import Path
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import Scenario, load_scenario
+from robocosim.orchestrator.run.execution import run_scenario
 from robocosim.orchestrator.studies.reference import cosim_error_mm, run_reference
+from robocosim.orchestrator.system.scenario import Scenario, load_scenario
 
 OPEN_LOOP = {"u1": 3.0, "u2": 1.0, "q2_start": 1.0}
 

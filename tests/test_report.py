@@ -9,7 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
+from robocosim.orchestrator.cli.main import main
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
+from robocosim.orchestrator.cli.main import main
 from robocosim.orchestrator.studies import runner
 from robocosim.orchestrator.studies.robustness import RobustnessPlan, run_study
 from robocosim.orchestrator.studies.robustness_options import (
@@ -161,7 +161,7 @@ def test_the_criterion_metrics_are_those_a_run_measures(fmus, tmp_path):
     """Every metric metrics.py measures of a run's signals (not its bookkeeping or the
     algorithm's own statistics) is a criterion's, and nothing else."""
     from fmpy.util import read_csv
-    from robocosim.orchestrator.metrics import MetricsAccumulator
+    from robocosim.orchestrator.outputs.metrics import MetricsAccumulator
 
     metrics = _direct_run(tmp_path, "m", 1e-4)
     assert set(CRITERION_METRICS) <= set(metrics)

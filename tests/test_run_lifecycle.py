@@ -19,13 +19,13 @@ import numpy as np
 import pytest
 from conftest import ROOT, SCENARIOS
 from robocosim.orchestrator import budget, fmu_check
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.errors import FmuError, ScenarioError
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.jsonio import dumps_strict
-from robocosim.orchestrator.observers import TimeSeriesRecorder
-from robocosim.orchestrator.run_folder import FolderLock
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common.errors import FmuError, ScenarioError
+from robocosim.orchestrator.common.jsonio import dumps_strict
+from robocosim.orchestrator.core.observers import TimeSeriesRecorder
+from robocosim.orchestrator.outputs.run_folder import FolderLock
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 RIGID = SCENARIOS / "torque_rigid_arm.toml"
@@ -60,7 +60,7 @@ def _start_run(tmp_path, out, *extra, scenario=SIM2):
     tmp.mkdir(exist_ok=True)
     env = {**os.environ, "TMPDIR": str(tmp), "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "robocosim.orchestrator.cli", "run", str(scenario),
+        [sys.executable, "-m", "robocosim.orchestrator.cli.main", "run", str(scenario),
          "--stop-time", "100", "--output-dir", str(out), "--no-plots", "--progress", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
     return proc, tmp
@@ -217,7 +217,7 @@ def test_the_exact_width_is_checked_once_the_fmus_are_loaded(fmus, tmp_path, mon
 
 def test_a_run_too_big_for_memory_streams_to_the_file_and_its_metrics_agree(fmus, tmp_path,
                                                                             monkeypatch):
-    from robocosim.orchestrator.observers import RunFilesWriter
+    from robocosim.orchestrator.core.observers import RunFilesWriter
 
     sc = load_scenario(SIM2).copy(stop_time=0.2)
     kept = run_scenario(sc)  # in memory, for comparison
@@ -233,7 +233,7 @@ def test_a_run_too_big_for_memory_streams_to_the_file_and_its_metrics_agree(fmus
     names = [n.strip('"') for n in (out / "results.csv").read_text().split("\n", 1)[0].split(",")]
     for name in ("time", "x", "u1"):  # as %.16g writes them
         assert np.allclose(rows[:, names.index(name)], kept.results[name], rtol=1e-15, atol=0)
-    from robocosim.orchestrator.metrics import compute_metrics
+    from robocosim.orchestrator.outputs.metrics import compute_metrics
 
     a, b = compute_metrics(kept), writer.metrics
     for key in ("max_task_error_mm", "rms_task_error_mm", "rms_task_error_second_half_mm",
@@ -283,7 +283,7 @@ def test_an_fmu_that_unpacks_beyond_the_limit_is_refused(motor_fmu, monkeypatch)
 # -- files written ---------------------------------------------------------------------------
 
 def test_json_is_strict_and_run_json_traces_the_run(fmus, tmp_path):
-    from robocosim.orchestrator.provenance import file_digest
+    from robocosim.orchestrator.common.provenance import file_digest
 
     out = tmp_path / "o"
     assert main(["run", str(SCENARIOS / "sim2_vendor_motor.toml"), "--stop-time", "0.01",
@@ -381,7 +381,7 @@ def test_a_bad_fmu_parameter_is_one_line_with_the_fmus_message(fmus, tmp_path, c
 
 @pytest.mark.parametrize("argv", [["-v", "run", "nowhere.toml"], ["run", "nowhere.toml", "-v"]])
 def test_verbose_before_or_after_the_subcommand_shows_the_traceback(argv):
-    done = subprocess.run([sys.executable, "-m", "robocosim.orchestrator.cli", *argv],
+    done = subprocess.run([sys.executable, "-m", "robocosim.orchestrator.cli.main", *argv],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert "Traceback" in done.stderr
@@ -390,7 +390,7 @@ def test_verbose_before_or_after_the_subcommand_shows_the_traceback(argv):
 
 
 def test_without_verbose_there_is_no_traceback(capsys):
-    from robocosim.orchestrator.cli import make_parser
+    from robocosim.orchestrator.cli.main import make_parser
 
     assert make_parser().parse_args(["run", "x"]).verbose is False
     assert main(["run", "nowhere.toml"]) == 2
@@ -399,7 +399,7 @@ def test_without_verbose_there_is_no_traceback(capsys):
 
 @pytest.mark.parametrize("command", ["run", "build", "info", "validate", "check", "reproduce"])
 def test_each_subcommand_says_what_it_does_and_its_exit_codes(command, capsys):
-    from robocosim.orchestrator.cli import make_parser
+    from robocosim.orchestrator.cli.main import make_parser
 
     parser = make_parser()
     sub = parser._subparsers._group_actions[0].choices[command]
@@ -441,7 +441,7 @@ def _run_with_file_limit(limit: int, *args: str) -> subprocess.CompletedProcess:
         "import resource, signal, sys\n"
         "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
         f"resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))\n"
-        "from robocosim.orchestrator.cli import main\n"
+        "from robocosim.orchestrator.cli.main import main\n"
         f"sys.exit(main(['run', {str(SCENARIOS / 'sim2_task_space.toml')!r}, '--no-plots', "
         f"*{list(args)!r}]))\n")
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -16,11 +16,11 @@ from robocosim.controllers import CONTROLLERS, make_controller, parse_parameter
 from robocosim.controllers.sampled_model import DiscreteMotor, NominalArm, smallest_inertia
 from robocosim.models.arm import ArmParameters, inertia
 from robocosim.models.motor import MotorParameters, current_after_held_step
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.metrics import compute_metrics
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.outputs.metrics import compute_metrics
+from robocosim.orchestrator.run.execution import run_scenario
 from robocosim.orchestrator.studies.reference import run_reference
+from robocosim.orchestrator.system.scenario import load_scenario
 
 MOONSHOT = SCENARIOS / "sim2_sampled_1ms.toml"
 TASK_MM, VOLTAGE_V, CURRENT_A = 8.0, 200.0, 0.5  # issue 11's moonshot

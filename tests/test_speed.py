@@ -26,9 +26,9 @@ from robocosim.controllers.nominal import (
     reference_columns,
 )
 from robocosim.models.trajectory import Circle
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 
@@ -131,8 +131,8 @@ def test_sim2_results_are_those_of_the_unoptimised_path_to_the_bit(fmus, monkeyp
 
 
 def test_streamed_csv_is_the_text_python_writes(fmus, tmp_path):
-    from robocosim.orchestrator.native import format_csv
-    from robocosim.orchestrator.observers import TimeSeriesRecorder
+    from robocosim.orchestrator.core.native import format_csv
+    from robocosim.orchestrator.core.observers import TimeSeriesRecorder
 
     special = np.array([[np.nan, -np.nan, np.inf, -np.inf, -0.0, 0.0, 5e-324, 1e-5, 0.1,
                          1.7976931348623157e308, 123456789012345678.0, -2.5e-300]])
@@ -301,7 +301,7 @@ def test_a_worker_never_runs_an_edited_scenario_from_its_cache(fmus, tmp_path):
 def test_sweep_runs_through_the_worker_cache_give_the_plain_runs_results(fmus, tmp_path):
     """run_one (cached scenario, fit, unpacked FMUs, path tables) twice in one process:
     the metrics of a plain run, both times."""
-    from robocosim.orchestrator.metrics import compute_metrics
+    from robocosim.orchestrator.outputs.metrics import compute_metrics
     from robocosim.orchestrator.studies.sweep import SweepPlan, run_one
 
     spec = SweepPlan(SIM2, [2e-4], stop_time=0.04).specs()[0]
@@ -360,7 +360,7 @@ def test_a_result_the_c_loop_hands_back_is_judged_as_before(fmus, monkeypatch, k
 
 def test_c_loop_with_sparse_samples_and_recording_is_the_python_loop(fmus):
     """Controller every 3rd step, every 2nd point recorded, blocks of 7 rows."""
-    from robocosim.orchestrator.observers import TimeSeriesRecorder
+    from robocosim.orchestrator.core.observers import TimeSeriesRecorder
 
     sc = load_scenario(SIM2)
     sc.stop_time, sc.controller_period, sc.record_every = 0.03, 3e-4, 2

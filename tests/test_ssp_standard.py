@@ -9,11 +9,11 @@ import shutil
 import numpy as np
 import pytest
 from conftest import ROOT, SCENARIOS
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.errors import RobocosimError, SystemError_
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import Scenario, load_scenario
-from robocosim.orchestrator.system import read_system
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common.errors import RobocosimError, SystemError_
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import Scenario, load_scenario
+from robocosim.orchestrator.system.ssd import read_system
 
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 SHIPPED = SCENARIOS / "systems" / "motor_arm" / "SystemStructure.ssd"
@@ -370,7 +370,7 @@ def test_a_sweep_key_follows_a_parameter_file_outside_the_system_folder(fmus, tm
 
 def test_a_prefix_is_prepended_to_the_names_of_a_system_level_binding(fmus, tmp_path):
     """SSP 1.0: "the specified prefix is prepended to all names in the parameter source"."""
-    from robocosim.orchestrator.fitting import fit_system
+    from robocosim.orchestrator.system.fitting import fit_system
 
     folder = system_copy(tmp_path, lambda t: t.replace("""
     </ssd:Connectors>
@@ -401,7 +401,7 @@ def test_a_parameter_given_twice_in_one_set_is_refused(tmp_path):
 
 
 def test_a_parameter_set_s_own_units_are_honoured(fmus, tmp_path):
-    from robocosim.orchestrator.fitting import fit_system
+    from robocosim.orchestrator.system.fitting import fit_system
 
     folder = system_copy(tmp_path, lambda t: t.replace(END_OF_ARM, BINDING))
     (tmp_path / "shared.ssv").write_text(f"""<?xml version="1.0" encoding="UTF-8"?>

@@ -5,8 +5,8 @@ import io
 import numpy as np
 import pytest
 from conftest import SCENARIOS, requires_native_stepper
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import load_scenario
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
 
 pytestmark = requires_native_stepper  # skips, saying why (no C compiler, ...)
 
@@ -64,7 +64,7 @@ def test_an_observer_of_every_step_sees_every_point_with_the_native_stepper(fmus
     """Open loop, the native stepper runs stretches of CHUNK steps in C: an observer that
     must see every point (Observer.every_step, the default) is shown each one (before,
     only every 250th, silently), with the Python stepper's results."""
-    from robocosim.orchestrator.scenario import scenario_from_system
+    from robocosim.orchestrator.system.scenario import scenario_from_system
 
     sc = scenario_from_system(SCENARIOS / "systems" / "motor_arm")
     sc.stop_time, sc.step_size = 0.1, 1e-4
@@ -80,8 +80,8 @@ def test_a_progress_bar_keeps_the_compiled_loop(fmus):
     """A coarse observer (every_step False: the progress bar a terminal gets by default) is
     shown a point every COARSE_EVERY steps or so, the compiled controller loop running in
     between; the results are those of a run without it, bit for bit."""
-    from robocosim.orchestrator.execution import Execution
-    from robocosim.orchestrator.observers import ProgressBar, TimeSeriesRecorder
+    from robocosim.orchestrator.core.observers import ProgressBar, TimeSeriesRecorder
+    from robocosim.orchestrator.run.execution import Execution
 
     sc = load_scenario(SCENARIOS / "sim2_task_space.toml").copy(stop_time=0.5)
     coarse = _Points(every_step=False)

@@ -5,7 +5,7 @@ import csv
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
+from robocosim.orchestrator.cli.main import main
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 CLOSED = SCENARIOS / "sim2_closed_loop.toml"

@@ -111,7 +111,7 @@ def dask_cluster(fmus, tmp_path):
 
 
 def test_sweep_runs_on_a_real_scheduler_and_workers(dask_cluster, tmp_path):
-    from robocosim.orchestrator.cli import main
+    from robocosim.orchestrator.cli.main import main
 
     address, _client, _procs = dask_cluster
     out = tmp_path / "out"

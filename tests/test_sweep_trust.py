@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.errors import ScenarioError
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common.errors import ScenarioError
 from robocosim.orchestrator.studies import sweep
 from robocosim.orchestrator.studies.margin import MarginSettings
 from robocosim.orchestrator.studies.sweep import (
@@ -391,7 +391,7 @@ def test_sweep_and_reproduce_help_say_what_they_do_and_their_exit_codes(capsys):
         assert says in text and "exit codes:" in text and "  2 " in text
     import argparse
 
-    from robocosim.orchestrator.cli import make_parser
+    from robocosim.orchestrator.cli.main import make_parser
 
     sub = next(a for a in make_parser()._actions if isinstance(a, argparse._SubParsersAction))
     for command in ("sweep", "reproduce"):
@@ -446,8 +446,8 @@ def test_reproduce_claims_with_a_missing_metric_do_not_hold_instead_of_crashing(
 
 
 def test_a_mixed_grid_leaves_out_only_the_pairs_that_cannot_run_and_says_so(fmus):
-    from robocosim.orchestrator.scenario import load_scenario
     from robocosim.orchestrator.studies.checks import check_plan
+    from robocosim.orchestrator.system.scenario import load_scenario
 
     plan = SweepPlan(SIM2, [2e-4], algorithms=["jacobi", "gauss-seidel"],
                      couplings=["zoh", "extrapolate"], stop_time=STOP)

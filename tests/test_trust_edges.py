@@ -9,8 +9,8 @@ import re
 import pytest
 from conftest import SCENARIOS
 from robocosim.orchestrator import run_folder
-from robocosim.orchestrator.cli import main, make_parser
-from robocosim.orchestrator.run_folder import LOCK_NAME, FolderBusy, FolderLock
+from robocosim.orchestrator.cli.main import main, make_parser
+from robocosim.orchestrator.outputs.run_folder import LOCK_NAME, FolderBusy, FolderLock
 from robocosim.orchestrator.studies.robustness_table import StudyTable
 from robocosim.orchestrator.studies.table import RunTable
 
@@ -416,7 +416,7 @@ def test_sigterm_on_a_sweep_says_one_line_and_keeps_the_rows(fmus, tmp_path, sig
     out = tmp_path / "s"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "robocosim.orchestrator.cli", "sweep", str(SIM2),
+        [sys.executable, "-m", "robocosim.orchestrator.cli.main", "sweep", str(SIM2),
          "--step-sizes", "1e-4,1.1e-4,1.2e-4,1.3e-4,1.4e-4,1.5e-4", "--stop-time", "0.3",
          "--no-margin", "--no-bisect", "--workers", "1", "--output-dir", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
@@ -471,7 +471,7 @@ def test_a_controller_fmu_runs_metrics_read_back_in_blocks_are_the_same(fmus, tm
     from types import SimpleNamespace
 
     from robocosim.orchestrator import metrics as metrics_module
-    from robocosim.orchestrator.scenario import load_scenario
+    from robocosim.orchestrator.system.scenario import load_scenario
 
     m, r = _run_metrics(tmp_path, "sim2_closed_loop", stop="0.06")
     monkeypatch.setattr(metrics_module, "CSV_BLOCK_ROWS", 7)  # 601 rows: 86 blocks

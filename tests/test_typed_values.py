@@ -2,10 +2,10 @@
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.errors import RobocosimError
-from robocosim.orchestrator.fitting import typed_value
-from robocosim.orchestrator.scenario import CommandLineValue, load_scenario
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common.errors import RobocosimError
+from robocosim.orchestrator.system.fitting import typed_value
+from robocosim.orchestrator.system.scenario import CommandLineValue, load_scenario
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 
@@ -95,7 +95,7 @@ def test_a_true_for_a_real_in_the_scenario_is_refused(fmus, tmp_path):
     f.write_text(SIM2.read_text().replace('system = "systems/motor_arm"',
                                           f'system = "{SCENARIOS / "systems" / "motor_arm"}"')
                  + '\n[start_values]\n"arm.m2" = true\n')
-    from robocosim.orchestrator.execution import run_scenario
+    from robocosim.orchestrator.run.execution import run_scenario
 
     with pytest.raises(RobocosimError, match=r"start value 'arm.m2' \(arm.m2\) is Real: got "
                                              "True"):

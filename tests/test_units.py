@@ -3,8 +3,8 @@
 import math
 
 import pytest
-from robocosim.orchestrator.errors import RobocosimError
-from robocosim.orchestrator.units import EXPONENTS, Conversion, Unit, conversion, known_units
+from robocosim.orchestrator.common.errors import RobocosimError
+from robocosim.orchestrator.core.units import EXPONENTS, Conversion, Unit, conversion, known_units
 
 
 def unit(name, factor=1.0, offset=0.0, **exps):

@@ -7,7 +7,7 @@ import json
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.cli import main
+from robocosim.orchestrator.cli.main import main
 
 
 def _scenario(tmp_path, period):

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS, STEPPERS
 from robocosim.fmus.build import validate
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.errors import FmuError, ScenarioError
-from robocosim.orchestrator.execution import run_scenario
-from robocosim.orchestrator.scenario import load_scenario
-from robocosim.orchestrator.slave import Fmi2Slave
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common.errors import FmuError, ScenarioError
+from robocosim.orchestrator.core.slave import Fmi2Slave
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
 
 VENDOR = SCENARIOS / "sim2_vendor_motor.toml"
 pytestmark = pytest.mark.usefixtures("vendor_fmu")  # skips without a C compiler

@@ -12,7 +12,7 @@ import math
 import os
 import re
 
-from ..errors import ScenarioError
+from ..common.errors import ScenarioError
 
 #: a grid beyond this many runs is refused (a typo such as --repeat 1000000)
 MAX_RUNS = 100_000
@@ -255,8 +255,8 @@ def check_start_value_axes(plan, scenario) -> None:
     """Every other --param names what a run can set (instance.variable after the scenario's
     [replace] and [ports], or a system input/parameter connector), with values of its
     declared type: the same check a run makes (fitting.fit_system)."""
-    from ..fitting import fit_system
-    from ..system import read_system
+    from ..system.fitting import fit_system
+    from ..system.ssd import read_system
 
     fmu = _controller_fmu_instance(plan, scenario)
     names = [k for k in plan.params if fmu or not k.startswith("controller.")]
@@ -276,7 +276,7 @@ def check_start_value_axes(plan, scenario) -> None:
 def _controller_fmu_instance(plan, scenario) -> bool:
     """No run has a Python controller, and the system has an instance named `controller`
     (a controller FMU): `controller.NAME` is then that instance's variable, as with --set."""
-    from ..system import read_system
+    from ..system.ssd import read_system
 
     if any(c or scenario.controller for c in plan.controllers):
         return False
@@ -318,8 +318,8 @@ def check_runs_start(plan, scenario) -> None:
 def check_specs_start(specs, scenario) -> None:
     """check_runs_start for the runs `specs` (a sweep's or a robustness study's) of
     `scenario`; ScenarioError naming the configuration and what its runs would fail on."""
-    from ..execution import Execution, fit_or_refuse
-    from ..system import read_system
+    from ..run.execution import Execution, fit_or_refuse
+    from ..system.ssd import read_system
     from .sweep import MONOLITHIC, _label, config_of, scenario_of
 
     system = read_system(scenario.system)
@@ -361,7 +361,7 @@ def check_specs_start(specs, scenario) -> None:
 def _controller_fmu_periods(fit) -> dict[str, float]:
     """instance -> `period` [s] of every robocosim controller FMU of a fitted system: the
     run's start value, else the SSD's binding, else the FMU's own start."""
-    from ..metrics import is_controller_fmu
+    from ..outputs.metrics import is_controller_fmu
 
     periods = {}
     for name, md in fit.model_descriptions.items():
@@ -395,8 +395,8 @@ def check_input_derivatives(plan, scenario) -> None:
     refuses it otherwise): refused here, before a cluster, not as a grid of failed runs."""
     if "input-derivatives" not in plan.couplings:
         return
-    from ..fitting import fit_system
-    from ..system import read_system
+    from ..system.fitting import fit_system
+    from ..system.ssd import read_system
 
     fit = fit_system(read_system(scenario.system), scenario.replace, scenario.ports)
     if not any(md.coSimulation.canInterpolateInputs

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ScenarioError, SimulationError
+from ..common.errors import ScenarioError, SimulationError
 
 #: a difference beyond this (relative) has left the linear range: the fit stops there
 CEILING = 1e-2
@@ -161,7 +161,7 @@ class CosimLoop:
     stepper; saved and restored whole for branching."""
 
     def __init__(self, scenario):
-        from ..execution import Execution
+        from ..run.execution import Execution
 
         self.ex = ex = Execution(scenario, (), logging_on=False, stepper="python")
         n_steps = ex._count_steps()

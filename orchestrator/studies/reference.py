@@ -21,9 +21,9 @@ from robocosim.models.kinematics import fkine_xy, jacobian_entries
 from robocosim.models.motor import MotorParameters
 from scipy.integrate import solve_ivp
 
-from ..errors import ScenarioError, SimulationError
-from ..scenario import Scenario
-from ..system import read_system
+from ..common.errors import ScenarioError, SimulationError
+from ..system.scenario import Scenario
+from ..system.ssd import read_system
 
 RTOL, ATOL = 1e-10, 1e-12
 DIVERGED = 1e4  # |state| or |command| beyond this: the loop has diverged
@@ -73,7 +73,7 @@ def plant_system(sc: Scenario):
     (python_controller.py)."""
     system = read_system(sc.system)
     if sc.controller_replaces:
-        from ..python_controller import python_controller_in_place
+        from ..system.python_controller import python_controller_in_place
 
         system = python_controller_in_place(system, sc.controller_replaces,
                                             str(sc.path or "scenario"))
@@ -248,7 +248,7 @@ def cosim_plant(sc: Scenario) -> Scenario:
     the controller's initial state, the scenario's), typed: the plant the co-simulation
     runs, as `robocosim run --reference` takes it from the run (its FMUs are loaded to
     learn them, and freed)."""
-    from ..execution import Execution
+    from ..run.execution import Execution
 
     ex = Execution(sc, (), logging_on=False, stepper="python")
     try:

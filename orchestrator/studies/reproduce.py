@@ -11,13 +11,19 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..errors import ScenarioError
-from ..execution import run_scenario
-from ..metrics import compute_metrics
-from ..observers import RunFilesWriter
-from ..outputs import write_csv
-from ..plots import plot_currents, plot_joint_error, plot_path, plot_signals, plot_task_error
-from ..scenario import load_scenario
+from ..common.errors import ScenarioError
+from ..core.observers import RunFilesWriter
+from ..outputs.metrics import compute_metrics
+from ..outputs.plots import (
+    plot_currents,
+    plot_joint_error,
+    plot_path,
+    plot_signals,
+    plot_task_error,
+)
+from ..outputs.run_files import write_csv
+from ..run.execution import run_scenario
+from ..system.scenario import load_scenario
 from .reference import cosim_error_mm, run_reference
 from .sweep import strict_json
 
@@ -212,7 +218,7 @@ def load_cases(scenario_dir: Path) -> dict:
 
 
 def reproduce(output_dir, scenario_dir: Path | None = None, log=print) -> int:
-    from ..run_folder import output_folder
+    from ..outputs.run_folder import output_folder
 
     out = output_folder(output_dir)
     scenario_dir = Path(scenario_dir or SCENARIO_DIR)

@@ -36,7 +36,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import ScenarioError
+from ..common.errors import ScenarioError
 from .robustness_options import Criterion, Vary, meets
 from .robustness_table import AXES, METRICS, StudyTable
 from .runner import Progress, execute
@@ -130,8 +130,8 @@ def run_one(spec: dict) -> dict:
     """One run in whichever process the engine gives it; never raises."""
     import logging
 
-    from ..execution import run_scenario
-    from ..metrics import compute_metrics
+    from ..outputs.metrics import compute_metrics
+    from ..run.execution import run_scenario
     from . import worker_cache
     from .sweep import input_digest, scenario_of
 

@@ -7,8 +7,8 @@ import logging
 import sys
 from pathlib import Path
 
-from ..errors import ScenarioError
-from ..typed_text import option_float, option_int
+from ..common.errors import ScenarioError
+from ..common.typed_text import option_float, option_int
 
 DESCRIPTION = """\
 Robustness against the communication step, on Dask (resumable, one row per run in
@@ -100,7 +100,7 @@ def _names(text: str, allowed, option: str) -> list[str]:
 def plan_from_args(args):
     """The plan of the command line, every option checked (ScenarioError by name);
     (plan, notes for the user)."""
-    from ..scenario import ALGORITHMS, COUPLINGS, load_scenario
+    from ..system.scenario import ALGORITHMS, COUPLINGS, load_scenario
     from .checks import (
         check_combinations,
         check_scheduler,
@@ -174,7 +174,7 @@ def plan_from_args(args):
 def _check_measurable(plan, scenario) -> None:
     """A criterion on the current error after the first 50 ms needs a longer run: it
     would never be measured, so never met."""
-    from ..metrics import CURRENT_SETTLING_S
+    from ..outputs.metrics import CURRENT_SETTLING_S
 
     stop = scenario.stop_time if plan.stop_time is None else plan.stop_time
     if stop - scenario.start_time > CURRENT_SETTLING_S:
@@ -210,7 +210,7 @@ def _period_notes(plan, scenario) -> list[str]:
 def prepare_output(out: Path):
     """The study's folder locked (until the study and its report are written), refused
     when busy or holding another kind of result (run_folder); its runs.csv checked."""
-    from ..run_folder import claim_study_folder
+    from ..outputs.run_folder import claim_study_folder
     from .robustness_table import StudyTable
 
     if not str(out).strip():
@@ -226,7 +226,7 @@ def prepare_output(out: Path):
 
 def command(args) -> int:
     plan, notes = plan_from_args(args)
-    from ..run_folder import output_folder
+    from ..outputs.run_folder import output_folder
 
     out = output_folder(args.output_dir)
     with prepare_output(out):
@@ -237,7 +237,7 @@ def _study_in(args, plan, notes, out) -> int:
     import signal
     import threading
 
-    from ..cli import (
+    from ..cli.main import (
         EXIT_INTERRUPTED,
         EXIT_SIGTERM,
         EXIT_SIGTERM_SAID,
@@ -275,7 +275,7 @@ def _study_in(args, plan, notes, out) -> int:
             signal.signal(signal.SIGTERM, previous)
     files = [f.name for f in result["files"]]
     if not args.no_report:
-        from ..report import write_report
+        from ..outputs.report import write_report
 
         files.append(write_report(out).name)
     print(f"written into {out}: runs.csv, {', '.join(files)} ({result['ran']} new run(s))")

@@ -15,8 +15,8 @@ import re
 from dataclasses import dataclass
 from types import SimpleNamespace
 
-from ..errors import ScenarioError
-from ..typed_text import is_decimal
+from ..common.errors import ScenarioError
+from ..common.typed_text import is_decimal
 
 #: the metrics a criterion may name: what metrics.compute_metrics measures of a run's
 #: signals (bookkeeping such as steps or wall time is no criterion)

@@ -10,7 +10,7 @@ from .robustness import write_csv
 
 
 def write_outputs(plan, out: Path, result: dict) -> list[Path]:
-    from ..provenance import package_versions
+    from ..common.provenance import package_versions
     from .sweep import strict_json
 
     files = []
@@ -90,9 +90,9 @@ def _print_margins(rows, criteria) -> None:
 def _digests(scenario: Path) -> dict:
     """The inputs' digests (scenario, system, every FMU after [replace]) as run.json has
     them: what the study's `inputs` digest is made of."""
-    from ..provenance import digests
-    from ..scenario import load_scenario
-    from ..system import read_system
+    from ..common.provenance import digests
+    from ..system.scenario import load_scenario
+    from ..system.ssd import read_system
 
     sc = load_scenario(scenario)
     system = read_system(sc.system)

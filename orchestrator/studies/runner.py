@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 import sys
 
-from ..errors import ScenarioError
+from ..common.errors import ScenarioError
 from .table import AXES
 
 

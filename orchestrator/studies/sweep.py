@@ -45,8 +45,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import ScenarioError
-from ..typed_text import decimal_value, is_decimal
+from ..common.errors import ScenarioError
+from ..common.typed_text import decimal_value, is_decimal
 from .checks import check_bisect_tol, check_plan, positive_finite, runnable
 from .margin import MarginSettings
 from .runner import Progress, execute, make_client
@@ -101,9 +101,9 @@ class Stability:
 def input_digest(scenario_path) -> str:
     """One digest of what a run reads: the scenario file, the system, every FMU it uses
     (after the scenario's [replace]; by content, not by path) and robocosim's version."""
-    from ..provenance import digest_of, digests, file_digest
-    from ..scenario import load_scenario
-    from ..system import read_system
+    from ..common.provenance import digest_of, digests, file_digest
+    from ..system.scenario import load_scenario
+    from ..system.ssd import read_system
 
     sc = load_scenario(scenario_path)
     system = read_system(sc.system)  # an .ssp's FMUs live while `system` does
@@ -138,7 +138,7 @@ def code_digest() -> str:
 def _ssp_files(system: Path) -> dict:
     """Digests of the SSP files beside an unpacked SSD (parameter values .ssv, mappings
     .ssm, ...), which its bindings may read; an .ssp archive's digest already holds them."""
-    from ..provenance import file_digest
+    from ..common.provenance import file_digest
 
     folder = system if system.is_dir() else system.parent
     if system.suffix.lower() == ".ssp" or not folder.is_dir():
@@ -215,8 +215,8 @@ def run_one(spec: dict) -> dict:
     margin alone."""
     import logging
 
-    from ..execution import run_scenario
-    from ..metrics import compute_metrics
+    from ..outputs.metrics import compute_metrics
+    from ..run.execution import run_scenario
     from . import worker_cache
 
     row = {k: spec.get(k) for k in AXES}
@@ -255,7 +255,7 @@ NOT_APPLICABLE = "not applicable: "
 
 def _margin_of(sc, settings: dict | None, monolithic: bool) -> dict:
     """The MARGIN columns of a run: the margin and where, or why there is none."""
-    from ..errors import FmuError, SimulationError
+    from ..common.errors import FmuError, SimulationError
     from .margin import MarginUnavailable, cosim_margin, reference_margin
 
     if settings is None:
@@ -347,7 +347,7 @@ class SweepPlan:
         if self.inputs is None:
             self.inputs = input_digest(self.scenario)
         if self.margin == "auto":  # resolved once, the same way before and after prepare
-            from ..scenario import load_scenario
+            from ..system.scenario import load_scenario
 
             _resolve_margin(self, load_scenario(self.scenario))
         margin = self.margin.as_dict() if isinstance(self.margin, MarginSettings) else None
@@ -398,7 +398,7 @@ def prepare(plan: SweepPlan, output_dir: Path, bisect_tol: float | None = 0.1,
     tolerances, the margin's settings (resolved when "auto"), and the output folder (busy,
     or holding another kind of result: refused; unless this process holds its `lock`) with
     its runs.csv (torn rows dropped, a foreign header refused). Returns notes for the user."""
-    from ..scenario import load_scenario
+    from ..system.scenario import load_scenario
     from .checks import check_margin_tol
 
     check_bisect_tol(bisect_tol)
@@ -413,7 +413,7 @@ def prepare(plan: SweepPlan, output_dir: Path, bisect_tol: float | None = 0.1,
     _resolve_margin(plan, scenario)
     out = Path(output_dir)
     if lock is None:
-        from ..run_folder import check_study_folder
+        from ..outputs.run_folder import check_study_folder
 
         check_study_folder(out, "sweep")
     out.mkdir(parents=True, exist_ok=True)
@@ -761,7 +761,7 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
 
 def parse_param_axis(items: list[str]) -> dict[str, list]:
     """``NAME=V1,V2,...`` per item; values as TOML reads them; a name once."""
-    from ..scenario import parse_value
+    from ..system.scenario import parse_value
 
     axes = {}
     for item in items or []:

@@ -17,7 +17,7 @@ import os
 import sys
 from pathlib import Path
 
-from ..errors import ScenarioError
+from ..common.errors import ScenarioError
 
 METRICS = ("max_task_error_mm", "rms_task_error_mm", "final_task_error_mm",
            "max_joint_error_mrad", "max_voltage_V", "max_current_A", "max_current_error_A",

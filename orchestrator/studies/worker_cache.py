@@ -11,7 +11,7 @@ each is done once per worker and per content:
   digests of any FMU the scenario's ``[replace]`` names, and a digest of the whole
   scenario as the run set it up (start values, controller, step, ...).
 
-The unpacked FMUs are kept by :mod:`robocosim.orchestrator.fmu_cache` (by the FMU's
+The unpacked FMUs are kept by :mod:`robocosim.orchestrator.core.fmu_cache` (by the FMU's
 sha256) and the controller's path tables by ``controllers.nominal.PathTable`` (by every
 input of the reference), both for every run in the process, not only a sweep's.
 An edited file changes its digest, so nothing is ever answered from stale inputs.
@@ -38,7 +38,7 @@ def _remember(table: dict, key, value):
 def scenario(path, inputs: str):
     """The scenario at `path` as loaded when the inputs had digest `inputs` (the caller
     has just checked that they still do): a copy of its own."""
-    from ..scenario import load_scenario
+    from ..system.scenario import load_scenario
 
     key = (str(path), inputs)
     loaded = _scenarios.get(key)
@@ -56,9 +56,9 @@ def _scenario_digest(sc) -> str | None:
 
 def fitted(sc, inputs: str):
     """The fit of scenario `sc` to its system (fit_or_refuse), made once per content."""
-    from ..execution import fit_or_refuse
-    from ..provenance import file_digest
-    from ..system import read_system
+    from ..common.provenance import file_digest
+    from ..run.execution import fit_or_refuse
+    from ..system.ssd import read_system
 
     state = _scenario_digest(sc)
     key = None if state is None else (

@@ -83,7 +83,7 @@ class TimeSeriesRecorder(Observer):
         self._plan(execution, n_steps, 2, least=True)
 
     def _plan(self, execution, n_steps, width, least=False):
-        from .budget import plan_recording
+        from ..common.budget import plan_recording
 
         sc = execution.scenario
         return plan_recording(self._rows_for(n_steps), width,
@@ -211,7 +211,7 @@ class TimeSeriesRecorder(Observer):
         """Move the block's rows out: into the results (when kept) and to the file; a file
         that failed stops the run (SimulationError), the rows so far kept."""
         if self._writer is not None and self._writer.failure is not None:
-            from .errors import SimulationError
+            from ..common.errors import SimulationError
 
             raise SimulationError(self._writer.failure)
         self._move_rows()
@@ -383,20 +383,20 @@ class RunFilesWriter(Observer):
         self.failure = None  # "DIR/metrics.json: No space left on device": not written
 
     def precheck(self, execution, n_steps):
-        from .provenance import package_versions
+        from ..common.provenance import package_versions
 
         self.packages = package_versions()  # 0.1 s, not counted in the run's wall time
 
     def simulation_initialized(self, execution, n_steps):
-        from .jsonio import write_json
-        from .outputs import run_metadata
+        from ..common.jsonio import write_json
+        from ..outputs.run_files import run_metadata
 
         self.metadata = run_metadata(execution.scenario, execution, packages=self.packages)
         self.output_dir.mkdir(parents=True, exist_ok=True)
         write_json(self.output_dir / "run.json", self.metadata)
 
     def simulation_ended(self, result):
-        from .outputs import write_run_files
+        from ..outputs.run_files import write_run_files
 
         try:
             self.files, self.metrics = write_run_files(

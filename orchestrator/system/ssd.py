@@ -34,9 +34,9 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import SystemError_
-from .slave import close_matches
-from .units import EXPONENTS, Unit
+from ..common.errors import SystemError_
+from ..core.slave import close_matches
+from ..core.units import EXPONENTS, Unit
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",

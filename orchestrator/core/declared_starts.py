@@ -17,7 +17,7 @@ import math
 import re
 from dataclasses import dataclass
 
-from .errors import FmuError
+from ..common.errors import FmuError
 
 #: xs:double / xs:float as the FMI schemas type a Real start (no Python-only spellings
 #: such as "1_0" or "infinity")
@@ -115,7 +115,7 @@ def check_parameter_starts(slave) -> None:
 def parameter_start_problems(path) -> list[str]:
     """`robocosim validate`'s form of the check: instantiate the FMU at `path`, enter
     initialization mode (where Fmi2Slave/Fmi3Slave compare), free it; the problem, or []."""
-    from .errors import RobocosimError
+    from ..common.errors import RobocosimError
     from .slave import open_slave
 
     try:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import zipfile
 from pathlib import Path, PurePosixPath
 
-from .errors import FmuError
+from ..common.errors import FmuError
 
 SUPPORTED_FMI_VERSIONS = ("2.0", "3.0")
 MAX_MODEL_DESCRIPTION_BYTES = 64 << 20  # 64 MiB: parsed into memory, several times its size
@@ -88,7 +88,7 @@ _CHECKED: dict[tuple, object] = {}
 
 def check_fmu(path) -> object:
     """Return the fmpy ModelDescription of a usable co-simulation FMU, or raise FmuError."""
-    from .provenance import file_digest
+    from ..common.provenance import file_digest
 
     path = Path(path)
     # the answer depends on the bytes and on the limits they are checked against

@@ -57,7 +57,7 @@ def cached_copy(path: Path, digest: str | None = None) -> Path | None:
     is no usable cache. `digest`: the sha256 of its bytes, if the caller has it."""
     from fmpy import extract
 
-    from .provenance import file_digest
+    from ..common.provenance import file_digest
 
     root = cache_root()
     if root is None:

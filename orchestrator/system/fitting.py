@@ -20,14 +20,14 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .algorithm import order_stages
-from .errors import RobocosimError
-from .fmu_check import check_fmu
+from ..common.errors import RobocosimError
+from ..common.typed_text import decimal_value, is_decimal
+from ..core.algorithm import order_stages
+from ..core.fmu_check import check_fmu
+from ..core.slave import close_matches
+from ..core.units import IDENTITY, Conversion, conversion, known_units, unit_of_variable, units_of
 from .scenario import CommandLineValue, PortEntry
-from .slave import close_matches
-from .system import Connection, Endpoint, SystemStructure, connection_problems
-from .typed_text import decimal_value, is_decimal
-from .units import IDENTITY, Conversion, conversion, known_units, unit_of_variable, units_of
+from .ssd import Connection, Endpoint, SystemStructure, connection_problems
 
 #: capability flag -> what robocosim needs it for
 FLAG_USES = {

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import RobocosimError
-from .fmu_check import check_fmu
+from ..common.errors import RobocosimError
+from ..core.fmu_check import check_fmu
 
 FLAGS = ("canHandleVariableCommunicationStepSize", "canInterpolateInputs",
          "canGetAndSetFMUstate", "canSerializeFMUstate", "canBeInstantiatedOnlyOncePerProcess",
@@ -49,7 +49,7 @@ def _describe_fmu(path: Path) -> str:
                      f"{unit:<9} {str(v.start) if v.start is not None else '':>10}  "
                      f"{v.description or ''}")
     if units:
-        from .units import units_of
+        from ..core.units import units_of
 
         lines.append("  units (BaseUnit: SI = factor * value + offset):")
         lines += [f"    {name:<10} {u.base_unit()}" for name, u in sorted(units_of(md).items())]
@@ -57,7 +57,7 @@ def _describe_fmu(path: Path) -> str:
 
 
 def _describe_system(path: Path) -> str:
-    from .system import read_system
+    from .ssd import read_system
 
     s = read_system(path)
     lines = [f"{path}: system '{s.name}'", "  components:"]
@@ -100,7 +100,7 @@ def validate_file(path: Path) -> list[str]:
 
     problems = [f"{path}: {p}" for p in validate_fmu(str(path))]
     if not problems:  # the code starts its parameters where the description says
-        from .declared_starts import parameter_start_problems
+        from ..core.declared_starts import parameter_start_problems
 
         problems = parameter_start_problems(path)
     return problems
@@ -109,7 +109,7 @@ def validate_file(path: Path) -> list[str]:
 def _validate_system(path: Path) -> list[str]:
     from fmpy import read_model_description
 
-    from .system import read_system
+    from .ssd import read_system
 
     try:
         s = read_system(path)

@@ -43,8 +43,8 @@ from __future__ import annotations
 
 import math
 
+from ..common.errors import ScenarioError
 from .algorithm import ALGORITHMS, GaussSeidelAlgorithm, StepFailure, _fail, read_outputs
-from .errors import ScenarioError
 
 DEFAULT_TOLERANCE = 1e-6
 DEFAULT_MAX_ITERATIONS = 20

@@ -18,7 +18,7 @@ import html
 import json
 from pathlib import Path
 
-from .errors import RobocosimError
+from ..common.errors import RobocosimError
 
 REPORT_NAME = "report.html"
 MAX_TABLE_ROWS = 200

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import math
 
+from ..common.errors import ScenarioError, SimulationError
 from .bus import SignalBus
-from .errors import ScenarioError, SimulationError
 
 
 class StepFailure(SimulationError):

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .energy import ecco_parameters
-from .jsonio import write_json
+from ..common.jsonio import write_json
+from ..core.energy import ecco_parameters
 from .metrics import compute_metrics
 
 log = logging.getLogger("robocosim")
@@ -30,7 +30,7 @@ CSV_WRITE_ROWS = 65536  # rows formatted at a time: the text of a block stays sm
 def write_csv(path: Path, results: np.ndarray) -> None:
     """The CSV layout of ``fmpy.util.write_csv`` (quoted header, %.16g), written fast
     (observers.format_rows: in C when the native library is there)."""
-    from .observers import format_rows
+    from ..core.observers import format_rows
 
     names = results.dtype.names
     with _whole(path) as f:
@@ -68,7 +68,7 @@ def _whole(path: Path):
 def run_metadata(scenario, execution=None, result=None, packages=None) -> dict:
     """What ran, with what and where from: run.json. `execution` adds the FMUs actually
     used (after [replace]), the stepper and the digests; `result` how the run ended."""
-    from .provenance import digests, package_versions
+    from ..common.provenance import digests, package_versions
 
     sc = scenario
     decimation = sc.controller_decimation() if sc.controller else None

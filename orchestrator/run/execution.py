@@ -22,14 +22,14 @@ import numpy as np
 from robocosim.controllers import make_controller
 from robocosim.models.kinematics import WorkspaceError
 
-from .algorithm import ALGORITHMS, StepFailure, read_outputs
-from .bus import SignalBus
-from .energy import attach_meter, run_stats
-from .errors import RobocosimError, ScenarioError, SimulationError
-from .observers import Observer
-from .scenario import Scenario
-from .slave import Fmi2Slave, open_slave
-from .system import read_system
+from ..common.errors import RobocosimError, ScenarioError, SimulationError
+from ..core.algorithm import ALGORITHMS, StepFailure, read_outputs
+from ..core.bus import SignalBus
+from ..core.energy import attach_meter, run_stats
+from ..core.observers import Observer
+from ..core.slave import Fmi2Slave, open_slave
+from ..system.scenario import Scenario
+from ..system.ssd import read_system
 
 log = logging.getLogger("robocosim")
 
@@ -92,7 +92,7 @@ class Execution:
             if sc.algorithm != "jacobi":
                 raise ScenarioError(f"{sc.path or 'scenario'}: coupling '{sc.coupling}' and "
                                     "step_rejection are available with the jacobi algorithm")
-            from .algorithm import RefinedJacobiAlgorithm
+            from ..core.algorithm import RefinedJacobiAlgorithm
 
             self.algorithm = RefinedJacobiAlgorithm(self.bus, sc.coupling, sc.step_rejection,
                                                     sc.rejection_max_change)
@@ -118,7 +118,7 @@ class Execution:
                                 "coupling, without step rejection, one instance per "
                                 "Gauss-Seidel stage; use --stepper python")
         if self.stepper_choice != "python" and not refined and not fmi3 and not staged:
-            from .native import NativeStepper, load
+            from ..core.native import NativeStepper, load
 
             lib = load()
             if lib is None and self.stepper_choice == "native":
@@ -210,7 +210,7 @@ class Execution:
         return n_steps
 
     def run(self) -> RunResult:
-        from .interrupts import StopRequests
+        from ..common.interrupts import StopRequests
 
         n_steps = self._count_steps()
         for obs in self.observers:  # a recording too big is refused before any FMU loads
@@ -304,7 +304,7 @@ class Execution:
         path_centre_1, path_centre_2, path_radius, as this run sets them), or None."""
         from types import SimpleNamespace
 
-        from .metrics import is_controller_fmu
+        from ..outputs.metrics import is_controller_fmu
 
         for inst, slave in self.slaves.items():
             if is_controller_fmu(slave.model_description):
@@ -405,7 +405,7 @@ class Execution:
         seen once)."""
         import ctypes
 
-        from .native import load_loop
+        from ..core.native import load_loop
 
         self._native_meters = []  # per-step observers the C loop runs itself
         module = load_loop()
@@ -651,7 +651,7 @@ class Execution:
 def fit_or_refuse(scenario: Scenario, system):
     """The fitted system (fitting.fit_system), or a ScenarioError with every problem: the
     same words `robocosim check` prints."""
-    from .fitting import compatibility_report, fit_system
+    from ..system.fitting import compatibility_report, fit_system
 
     fit = fit_system(system, scenario.replace, scenario.ports, scenario)
     _, problems = compatibility_report(scenario, system, fit)
@@ -669,7 +669,7 @@ def run_scenario(scenario: Scenario, observers=(), logging_on=True,
                  stepper: str = "auto", fit=None) -> RunResult:
     """Run with a time-series recorder (added unless given) and return the result.
     `fit`: the scenario's fit to its system, when the caller has it (studies.worker_cache)."""
-    from .observers import TimeSeriesRecorder
+    from ..core.observers import TimeSeriesRecorder
 
     if not any(isinstance(o, TimeSeriesRecorder) for o in observers):
         observers = [TimeSeriesRecorder(scenario.record_every), *observers]

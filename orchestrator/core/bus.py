@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ScenarioError, SystemError_
-from .system import SystemStructure
+from ..common.errors import ScenarioError, SystemError_
+from ..system.ssd import SystemStructure
 
 
 def is_python_fmu(slave) -> bool:

@@ -20,7 +20,7 @@ import fcntl
 import os
 from pathlib import Path
 
-from .errors import RobocosimError
+from ..common.errors import RobocosimError
 
 LOCK_NAME = ".robocosim.lock"
 RUN_MARKERS = ("results.csv", "metrics.json", "results.npz")
@@ -149,8 +149,8 @@ def _runs_csv_kind(path: Path) -> str | None:
             header = tuple(f.readline().strip().split(","))
     except OSError:
         return None
-    from .studies.robustness_table import COLUMNS as STUDY_COLUMNS
-    from .studies.table import COLUMNS as SWEEP_COLUMNS
+    from ..studies.robustness_table import COLUMNS as STUDY_COLUMNS
+    from ..studies.table import COLUMNS as SWEEP_COLUMNS
 
     return {SWEEP_COLUMNS: "sweep", STUDY_COLUMNS: "robustness study"}.get(header)
 

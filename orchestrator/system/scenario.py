@@ -66,9 +66,9 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .energy import ECCO_KEYS, check_settings
-from .errors import ScenarioError
-from .slave import close_matches
+from ..common.errors import ScenarioError
+from ..core.energy import ECCO_KEYS, check_settings
+from ..core.slave import close_matches
 
 ALGORITHMS = ("jacobi", "gauss-seidel", "implicit", "ecco")
 MAX_STEPS = 1e12  # communication steps of one run (months at 10 us a step)
@@ -176,7 +176,7 @@ class Scenario:
             raise ScenarioError(f"{where}: rejection_max_change = {self.rejection_max_change} "
                                 "must be > 0 (inf: reject on non-finite outputs only)")
         if self.implicit:
-            from .implicit import check_options
+            from ..core.implicit import check_options
 
             check_options(self.implicit, where)
         if self.order is not None and not all(_order_item(n) for n in self.order):
@@ -451,7 +451,7 @@ def load_scenario(path) -> Scenario:
 
 
 def _default_experiment(system: Path) -> dict:
-    from .system import read_system
+    from .ssd import read_system
 
     return read_system(system).default_experiment
 

@@ -22,8 +22,8 @@ from pathlib import Path
 
 from robocosim import __version__
 
-from .errors import RobocosimError, ScenarioError
-from .typed_text import option_float, option_int
+from ..common.errors import RobocosimError, ScenarioError
+from ..common.typed_text import option_float, option_int
 
 log = logging.getLogger("robocosim")
 
@@ -42,7 +42,7 @@ EXIT_CODES = """exit codes:
 def _build(args) -> int:
     from robocosim.fmus.build import BuildError, build_all
 
-    from .native import build_with_reason
+    from ..core.native import build_with_reason
 
     try:
         build_all(args.out, force=args.force, log=lambda m: print(m), sources=args.sources)
@@ -51,7 +51,7 @@ def _build(args) -> int:
     lib, why = build_with_reason(force=args.force)
     print(f"native stepper: {lib}" if lib else
           f"native stepper: not built: {why}; the Python stepper will be used")
-    from .native import build_loop
+    from ..core.native import build_loop
 
     loop, why = build_loop(force=args.force)
     print(f"controller loop: {loop}" if loop else
@@ -62,7 +62,7 @@ def _build(args) -> int:
 def _claim_output_dir(args, scenario):
     """(folder, its lock): --output-dir (refused if it holds a run, unless --overwrite), or
     out/<name>, out/<name>-2, ...: a default never overwrites an earlier run."""
-    from .run_folder import claim_default_folder, claim_folder, output_folder
+    from ..outputs.run_folder import claim_default_folder, claim_folder, output_folder
 
     if args.output_dir is not None:
         out = output_folder(args.output_dir)
@@ -84,7 +84,7 @@ def _terminate_as_exit(signum, frame):
 
 def _load(path: Path):
     """A scenario file, or an SSP system (folder, .ssd, .ssp) run open loop on its own."""
-    from .scenario import load_scenario, scenario_from_system
+    from ..system.scenario import load_scenario, scenario_from_system
 
     p = Path(path)
     if p.is_dir() or p.suffix.lower() in (".ssd", ".ssp"):
@@ -136,7 +136,7 @@ def _run(args) -> int:
     scenario.check()  # a stop time or step that nothing gave is refused here, by name
     _check_whole_steps(scenario)
     if args.reference:  # a reference that cannot honour the scenario: refused before the run
-        from .studies.reference import check_reference
+        from ..studies.reference import check_reference
 
         check_reference(scenario)
     main_thread = threading.current_thread() is threading.main_thread()
@@ -158,8 +158,8 @@ def _earlier_run_remover(folder: Path):
     """--overwrite: an observer that removes the earlier run's files when the new run has
     passed every check and is about to step (a refused run leaves them); it sees no step
     (Observer's step_complete: no call at all)."""
-    from .observers import Observer
-    from .run_folder import remove_earlier_run
+    from ..core.observers import Observer
+    from ..outputs.run_folder import remove_earlier_run
 
     class EarlierRunRemover(Observer):
         def simulation_initialized(self, execution, n_steps):
@@ -204,9 +204,9 @@ def _check_whole_steps(scenario) -> None:
 
 
 def _run_in(args, scenario, out: Path) -> int:
-    from .execution import run_scenario
-    from .observers import ProgressBar, RunFilesWriter, TimeSeriesRecorder
-    from .summary import print_summary
+    from ..core.observers import ProgressBar, RunFilesWriter, TimeSeriesRecorder
+    from ..outputs.summary import print_summary
+    from ..run.execution import run_scenario
 
     npz = args.format == "npz"  # results.npz from memory at the end: nothing streamed
     recorder = TimeSeriesRecorder(scenario.record_every,
@@ -223,7 +223,7 @@ def _run_in(args, scenario, out: Path) -> int:
                               stepper=args.stepper)
     except KeyboardInterrupt:  # a second Ctrl-C: out at once, but run.json says so
         if writer.metadata is not None:
-            from .jsonio import write_json
+            from ..common.jsonio import write_json
 
             write_json(out / "run.json", {
                 **writer.metadata, "completed": False,
@@ -255,9 +255,9 @@ def _run_in(args, scenario, out: Path) -> int:
 
 def _add_reference(scenario, result, out, metrics, writer):
     """Run the monolithic reference; write reference.csv and cosim_error_mm."""
-    from .jsonio import write_json
-    from .outputs import write_csv
-    from .studies.reference import cosim_error_mm, run_reference
+    from ..common.jsonio import write_json
+    from ..outputs.run_files import write_csv
+    from ..studies.reference import cosim_error_mm, run_reference
 
     # the plant the co-simulation ran: every start value it set (the SSD's bindings, the
     # controller's initial state, the scenario's), typed, in the order they were applied
@@ -281,14 +281,14 @@ def _add_reference(scenario, result, out, metrics, writer):
 
 
 def _info(args) -> int:
-    from .info import describe
+    from ..system.info import describe
 
     print(describe(Path(args.file)))
     return 0
 
 
 def _validate(args) -> int:
-    from .info import validate_file
+    from ..system.info import validate_file
 
     problems = validate_file(Path(args.file))
     for p in problems:
@@ -298,8 +298,8 @@ def _validate(args) -> int:
 
 
 def _check(args) -> int:
-    from .fitting import compatibility_report, fit_system
-    from .system import read_system
+    from ..system.fitting import compatibility_report, fit_system
+    from ..system.ssd import read_system
 
     scenario = _load(args.scenario)
     system = read_system(scenario.system)
@@ -310,15 +310,15 @@ def _check(args) -> int:
 
 
 def _sweep(args) -> int:
-    from .scenario import ALGORITHMS, COUPLINGS, load_scenario
-    from .studies.checks import check_bisect_tol, check_scheduler, check_workers
-    from .studies.sweep import (
+    from ..studies.checks import check_bisect_tol, check_scheduler, check_workers
+    from ..studies.sweep import (
         Stability,
         SweepPlan,
         parse_floats,
         parse_param_axis,
         prepare,
     )
+    from ..system.scenario import ALGORITHMS, COUPLINGS, load_scenario
 
     # every option is refused here, before a cluster starts or an FMU is loaded
     check_workers(args.workers)
@@ -337,7 +337,7 @@ def _sweep(args) -> int:
         bad = [v for v in value if v not in allowed]
         if bad:
             raise RobocosimError(f"{what}: {', '.join(bad)} not one of {', '.join(allowed)}")
-    from .studies.margin import MarginSettings
+    from ..studies.margin import MarginSettings
 
     given = [v for v in (args.margin_at, args.margin_window, args.margin_perturbation)
              if v is not None]
@@ -359,12 +359,12 @@ def _sweep(args) -> int:
                                                       "--controller-periods")
                                          if args.controller_periods is not None else []),
                      reference=args.reference, margin=margin)
-    from .run_folder import output_folder
+    from ..outputs.run_folder import output_folder
 
     out = output_folder(args.output_dir)
     for note in prepare(plan, out, tol, args.margin_tol):
         print(f"robocosim: note: {note}", file=sys.stderr)
-    from .run_folder import claim_study_folder
+    from ..outputs.run_folder import claim_study_folder
 
     with claim_study_folder(out, "sweep") as lock:  # held until the report is written
         return _sweep_in(args, plan, out, stable, tol, lock)
@@ -374,7 +374,7 @@ def _sweep_in(args, plan, out, stable, tol, lock) -> int:
     import signal
     import threading
 
-    from .studies.sweep import make_client, run_sweep
+    from ..studies.sweep import make_client, run_sweep
 
     main_thread = threading.current_thread() is threading.main_thread()
     # SIGTERM as an exit, so that the cluster is closed and runs.csv is left whole
@@ -404,7 +404,7 @@ def _sweep_in(args, plan, out, stable, tol, lock) -> int:
         if main_thread:
             signal.signal(signal.SIGTERM, previous)
     print(f"written: {out / 'runs.csv'}, max_stable_step.csv/json, plots")
-    from .report import try_write_report  # report.html of the sweep (robust, issue 11)
+    from ..outputs.report import try_write_report  # report.html of the sweep (robust, issue 11)
     try_write_report(out, args.scenario)
     if result["runs"] and result["failed"] == result["runs"]:
         print(f"robocosim: every run of the sweep failed ({result['failed']} of "
@@ -414,8 +414,8 @@ def _sweep_in(args, plan, out, stable, tol, lock) -> int:
 
 
 def _reproduce(args) -> int:
-    from .run_folder import claim_study_folder
-    from .studies.reproduce import SCENARIO_DIR, load_cases, reproduce
+    from ..outputs.run_folder import claim_study_folder
+    from ..studies.reproduce import SCENARIO_DIR, load_cases, reproduce
 
     load_cases(Path(args.scenarios or SCENARIO_DIR))  # a missing case: said before the lock
     with claim_study_folder(Path(args.output_dir), "reproduction"):  # locked while it runs
@@ -586,7 +586,7 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--step-size", type=option_float, help="communication step [s]")
     r.add_argument("--controller-period", type=option_float,
                    help="controller sample period [s] (default: follows --step-size)")
-    from .scenario import ALGORITHMS  # jacobi, gauss-seidel, ecco, ...
+    from ..system.scenario import ALGORITHMS  # jacobi, gauss-seidel, ecco, ...
 
     r.add_argument("--algorithm", choices=list(ALGORITHMS),
                    help="master algorithm (default: the scenario's)")
@@ -721,8 +721,8 @@ def make_parser() -> argparse.ArgumentParser:
     c.add_argument("scenario", type=Path, help="the scenario file (.toml)")
     c.set_defaults(func=_check)
 
-    from .report import add_parser as add_report  # issue 11: robustness and report
-    from .studies.robustness_cli import add_parser as add_robustness
+    from ..outputs.report import add_parser as add_report  # issue 11: robustness and report
+    from ..studies.robustness_cli import add_parser as add_robustness
     add_robustness(sub, common)
     add_report(sub, common)
 

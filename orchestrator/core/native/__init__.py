@@ -2,7 +2,7 @@
 
 :class:`NativeStepper` runs a stretch of communication steps in C between two
 controller samples; the plan (ports, transfers, recorder layout) comes from
-the same :class:`~robocosim.orchestrator.bus.SignalBus` the Python stepper
+the same :class:`~robocosim.orchestrator.core.bus.SignalBus` the Python stepper
 uses, and the results are identical (a test checks it bit for bit). Built by
 ``robocosim build`` (or on first use) with the system's C compiler; without
 one, the master uses the Python stepper.

@@ -17,8 +17,8 @@ import weakref
 from collections import defaultdict, deque
 from pathlib import Path
 
+from ..common.errors import FmuError, ScenarioError
 from .declared_starts import check_parameter_starts
-from .errors import FmuError, ScenarioError
 from .fmu_check import check_fmu
 from .pythonfmu_finaliser import Finaliser
 

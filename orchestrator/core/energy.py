@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import ScenarioError
+from ..common.errors import ScenarioError
 
 #: [simulation] keys of the ecco algorithm: key -> (default, lower, upper, what it is);
 #: a default of None: relative to the communication step (see EccoParams.resolve).

@@ -171,7 +171,7 @@ def controller_fmu_columns(result) -> tuple[str, list[str]] | None:
     the run, or None (a Python controller, or no such FMU)."""
     from fmpy import read_model_description
 
-    from .system import read_system
+    from ..system.ssd import read_system
 
     sc = result.scenario
     components = getattr(result, "components", None) or {}

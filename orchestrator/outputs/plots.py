@@ -31,7 +31,7 @@ def _save(fig, path: Path, title: str) -> Path:
     try:  # whole or not at all (a full disk leaves no empty .png)
         import io
 
-        from .jsonio import write_atomically
+        from ..common.jsonio import write_atomically
 
         png = io.BytesIO()
         fig.savefig(png, dpi=110, format="png")

@@ -16,7 +16,7 @@ import functools
 import math
 from dataclasses import dataclass
 
-from .errors import ScenarioError
+from ..common.errors import ScenarioError
 
 EXPONENTS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 _RAD = EXPONENTS.index("rad")

@@ -25,9 +25,9 @@ from __future__ import annotations
 import copy
 from dataclasses import replace
 
-from .errors import ScenarioError
-from .slave import close_matches
-from .system import ConnectorDecl, Endpoint, SystemStructure
+from ..common.errors import ScenarioError
+from ..core.slave import close_matches
+from .ssd import ConnectorDecl, Endpoint, SystemStructure
 
 
 def python_controller_in_place(system: SystemStructure, instance: str,

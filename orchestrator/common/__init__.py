@@ -1,0 +1,3 @@
+"""Helpers every layer uses: errors, JSON, typed text, interrupts, provenance, budgets.
+Imports nothing of robocosim.
+"""

@@ -1,0 +1,1 @@
+"""What a run leaves: metrics, result files, plots, reports, run folders."""
