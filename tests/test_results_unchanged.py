@@ -29,7 +29,7 @@ def test_a_shipped_scenario_gives_its_recorded_results(name, fmus, tmp_path):
     if name == "sim2_vendor_motor" and "VendorMotor" not in fmus:
         pytest.skip("VendorMotor.fmu not built (no C compiler)")
     out = tmp_path / name
-    done = subprocess.run([sys.executable, "-m", "robocosim.orchestrator.cli.main", "run",
+    done = subprocess.run([sys.executable, "-m", "robocosim", "run",
                            str(SCENARIOS / f"{name}.toml"), "--no-plots",
                            "--output-dir", str(out)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr

@@ -230,8 +230,8 @@ def test_a_mistake_is_one_line_before_any_cluster(extra, words, tmp_path, capsys
 
 
 def test_a_sweeps_runs_csv_is_refused_and_a_torn_row_dropped(tmp_path, capsys, monkeypatch):
-    from robocosim.orchestrator.studies.robustness_table import COLUMNS, StudyTable
-    from robocosim.orchestrator.studies.table import COLUMNS as SWEEP_COLUMNS
+    from robocosim.orchestrator.outputs.run_table import COLUMNS as SWEEP_COLUMNS
+    from robocosim.orchestrator.outputs.study_table import COLUMNS, StudyTable
 
     monkeypatch.setattr(runner, "make_client", lambda *a, **k: pytest.fail("a cluster"))
     sweep = tmp_path / "sweep"

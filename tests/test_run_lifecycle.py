@@ -60,7 +60,7 @@ def _start_run(tmp_path, out, *extra, scenario=SIM2):
     tmp.mkdir(exist_ok=True)
     env = {**os.environ, "TMPDIR": str(tmp), "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "robocosim.orchestrator.cli.main", "run", str(scenario),
+        [sys.executable, "-m", "robocosim", "run", str(scenario),
          "--stop-time", "100", "--output-dir", str(out), "--no-plots", "--progress", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
     return proc, tmp
@@ -217,7 +217,7 @@ def test_the_exact_width_is_checked_once_the_fmus_are_loaded(fmus, tmp_path, mon
 
 def test_a_run_too_big_for_memory_streams_to_the_file_and_its_metrics_agree(fmus, tmp_path,
                                                                             monkeypatch):
-    from robocosim.orchestrator.core.observers import RunFilesWriter
+    from robocosim.orchestrator.outputs.run_files import RunFilesWriter
 
     sc = load_scenario(SIM2).copy(stop_time=0.2)
     kept = run_scenario(sc)  # in memory, for comparison
@@ -381,7 +381,7 @@ def test_a_bad_fmu_parameter_is_one_line_with_the_fmus_message(fmus, tmp_path, c
 
 @pytest.mark.parametrize("argv", [["-v", "run", "nowhere.toml"], ["run", "nowhere.toml", "-v"]])
 def test_verbose_before_or_after_the_subcommand_shows_the_traceback(argv):
-    done = subprocess.run([sys.executable, "-m", "robocosim.orchestrator.cli.main", *argv],
+    done = subprocess.run([sys.executable, "-m", "robocosim", *argv],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert "Traceback" in done.stderr

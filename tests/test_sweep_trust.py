@@ -12,6 +12,7 @@ import pytest
 from conftest import SCENARIOS
 from robocosim.orchestrator.cli.main import main
 from robocosim.orchestrator.common.errors import ScenarioError
+from robocosim.orchestrator.outputs.run_table import read_rows
 from robocosim.orchestrator.studies import sweep
 from robocosim.orchestrator.studies.margin import MarginSettings
 from robocosim.orchestrator.studies.sweep import (
@@ -23,7 +24,6 @@ from robocosim.orchestrator.studies.sweep import (
     make_client,
     run_sweep,
 )
-from robocosim.orchestrator.studies.table import read_rows
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 STOP = 0.01  # s: 50 steps at 0.2 ms, a few hundred ms a run

@@ -11,8 +11,8 @@ from conftest import SCENARIOS
 from robocosim.orchestrator import run_folder
 from robocosim.orchestrator.cli.main import main, make_parser
 from robocosim.orchestrator.outputs.run_folder import LOCK_NAME, FolderBusy, FolderLock
-from robocosim.orchestrator.studies.robustness_table import StudyTable
-from robocosim.orchestrator.studies.table import RunTable
+from robocosim.orchestrator.outputs.run_table import RunTable
+from robocosim.orchestrator.outputs.study_table import StudyTable
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 RIGID = SCENARIOS / "torque_rigid_arm.toml"
@@ -416,7 +416,7 @@ def test_sigterm_on_a_sweep_says_one_line_and_keeps_the_rows(fmus, tmp_path, sig
     out = tmp_path / "s"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "robocosim.orchestrator.cli.main", "sweep", str(SIM2),
+        [sys.executable, "-m", "robocosim", "sweep", str(SIM2),
          "--step-sizes", "1e-4,1.1e-4,1.2e-4,1.3e-4,1.4e-4,1.5e-4", "--stop-time", "0.3",
          "--no-margin", "--no-bisect", "--workers", "1", "--output-dir", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)

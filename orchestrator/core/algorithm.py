@@ -119,13 +119,6 @@ class GaussSeidelAlgorithm:
             read_outputs(p, t_next)
 
 
-ALGORITHMS = {cls.name: cls for cls in (JacobiAlgorithm, GaussSeidelAlgorithm)}
-from .energy import EccoAlgorithm  # noqa: E402  (issue 10 §3; energy.py needs Jacobi above)
-
-ALGORITHMS[EccoAlgorithm.name] = EccoAlgorithm
-# implicit.py builds on StepFailure, read_outputs and GaussSeidelAlgorithm above and adds
-# ImplicitAlgorithm ("implicit") to ALGORITHMS
-from . import implicit  # noqa: E402, F401
 
 
 class RefinedJacobiAlgorithm:

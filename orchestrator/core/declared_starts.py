@@ -111,22 +111,3 @@ def check_parameter_starts(slave) -> None:
                        + "; ".join(wrong) + "; a run would use the code's value: rebuild the "
                        "FMU or correct its modelDescription.xml")
 
-
-def parameter_start_problems(path) -> list[str]:
-    """`robocosim validate`'s form of the check: instantiate the FMU at `path`, enter
-    initialization mode (where Fmi2Slave/Fmi3Slave compare), free it; the problem, or []."""
-    from ..common.errors import RobocosimError
-    from .slave import open_slave
-
-    try:
-        slave = open_slave(path, "validate", logging_on=False)
-    except RobocosimError as err:
-        return [str(err)]
-    try:
-        slave.setup(0.0)
-        slave.enter_initialization_mode()
-    except RobocosimError as err:
-        return [str(err)]
-    finally:
-        slave.free()
-    return []

@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 
 from ..common.errors import ScenarioError
-from .algorithm import ALGORITHMS, GaussSeidelAlgorithm, StepFailure, _fail, read_outputs
+from .algorithm import GaussSeidelAlgorithm, StepFailure, _fail, read_outputs
 
 DEFAULT_TOLERANCE = 1e-6
 DEFAULT_MAX_ITERATIONS = 20
@@ -313,4 +313,3 @@ class ImplicitAlgorithm:
                               p.name) from None
 
 
-ALGORITHMS[ImplicitAlgorithm.name] = ImplicitAlgorithm

@@ -217,33 +217,6 @@ def _text(root: Path, path: Path) -> str:
     return f"<p><b>{name}</b></p><pre>{esc(text)}</pre>"
 
 
-def report_command(args) -> int:
-    from .run_folder import FolderBusy, busy
-
-    who = busy(Path(args.folder))
-    if who is not None:  # its files are still being written: a report now would be stale
-        raise FolderBusy(f"{args.folder}: busy: {who} is writing into this folder; report "
-                         "it when that has finished")
-    path = write_report(Path(args.folder), args.scenario)
-    print(f"written: {path}")
-    return 0
-
-
-def add_parser(sub, common) -> None:
-    import argparse
-
-    p = sub.add_parser("report", parents=[common],
-                       help="one self-contained HTML page of an output folder",
-                       description="Write DIR/report.html: every figure of the folder "
-                                   "(embedded), its tables, its scenario and provenance.",
-                       epilog="exit codes: 0 written, 2 not a folder or not writable",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("folder", help="an output folder of run, sweep, robustness or reproduce")
-    p.add_argument("--scenario", type=Path, default=None,
-                   help="show this scenario file (a sweep's folder does not record one)")
-    p.set_defaults(func=report_command)
-
-
 def try_write_report(folder: Path, scenario: Path | None = None) -> None:
     """write_report for a command that has done its work: a report that fails is a
     warning, never the command's failure."""

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..common.jsonio import write_json
 from ..core.energy import ecco_parameters
+from ..core.observers import Observer
 from .metrics import compute_metrics
 
 log = logging.getLogger("robocosim")
@@ -161,3 +162,38 @@ def write_run_files(result, output_dir, plots: bool = True, metadata: dict | Non
         except Exception as err:  # plots must never cost the user the numbers
             log.warning("plots not written: %s", err)
     return files, metrics
+
+
+class RunFilesWriter(Observer):
+    """Writes run.json when a run starts (provenance: what runs, from which files) and
+    metrics.json, run.json and the plots when it ends; results.csv too unless the
+    recorder streamed it there."""
+
+    def __init__(self, output_dir, plots: bool = True, result_format: str = "csv"):
+        self.output_dir, self.plots = Path(output_dir), plots
+        self.result_format = result_format
+        self.files, self.metrics, self.metadata = [], None, None
+        self.packages = None
+        self.failure = None  # "DIR/metrics.json: No space left on device": not written
+
+    def precheck(self, execution, n_steps):
+        from ..common.provenance import package_versions
+
+        self.packages = package_versions()  # 0.1 s, not counted in the run's wall time
+
+    def simulation_initialized(self, execution, n_steps):
+
+        self.metadata = run_metadata(execution.scenario, execution, packages=self.packages)
+        self.output_dir.mkdir(parents=True, exist_ok=True)
+        write_json(self.output_dir / "run.json", self.metadata)
+
+    def simulation_ended(self, result):
+        try:
+            self.files, self.metrics = write_run_files(
+                result, self.output_dir, plots=self.plots, metadata=self.metadata,
+                result_format=self.result_format)
+        except OSError as err:  # a full disk: said by the caller, the results so far kept
+            where = err.filename or self.output_dir
+            self.failure = f"{where}: not written: {err.strerror or err}"
+            self.files = getattr(err, "files", [])
+            self.metrics = getattr(err, "metrics", None)

@@ -149,8 +149,8 @@ def _runs_csv_kind(path: Path) -> str | None:
             header = tuple(f.readline().strip().split(","))
     except OSError:
         return None
-    from ..studies.robustness_table import COLUMNS as STUDY_COLUMNS
-    from ..studies.table import COLUMNS as SWEEP_COLUMNS
+    from .run_table import COLUMNS as SWEEP_COLUMNS
+    from .study_table import COLUMNS as STUDY_COLUMNS
 
     return {SWEEP_COLUMNS: "sweep", STUDY_COLUMNS: "robustness study"}.get(header)
 

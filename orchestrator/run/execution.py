@@ -23,7 +23,8 @@ from robocosim.controllers import make_controller
 from robocosim.models.kinematics import WorkspaceError
 
 from ..common.errors import RobocosimError, ScenarioError, SimulationError
-from ..core.algorithm import ALGORITHMS, StepFailure, read_outputs
+from ..core.algorithm import StepFailure, read_outputs
+from ..core.algorithms import ALGORITHMS
 from ..core.bus import SignalBus
 from ..core.energy import attach_meter, run_stats
 from ..core.observers import Observer

@@ -70,8 +70,6 @@ def check_controller_periods(plan, scenario) -> list[str]:
     """Each period finite, > 0, within the run and a whole multiple of at least one step;
     the pairs of (step, period) left out are named in a note. --reference needs a plant
     the monolithic reference models (instances motor and arm, no transformation)."""
-    from .sweep import period_fits
-
     stop = scenario.stop_time if plan.stop_time is None else plan.stop_time
     if plan.controller_periods and not scenario.controller:
         raise ScenarioError(f"--controller-periods: {scenario.path or 'the scenario'} has no "
@@ -305,7 +303,7 @@ def check_plan(plan, scenario) -> list[str]:
 
 def check_runs_start(plan, scenario) -> None:
     """What every run checks before its first step, done here before a cluster: the
-    scenario of each run's spec (sweep.scenario_of: every axis applied, Scenario.check), and
+    scenario of each run's spec (specs.scenario_of: every axis applied, Scenario.check), and
     once per configuration its fit to the system (execution.fit_or_refuse) and the master's
     set-up (Execution._instantiate: algorithm, coupling, stepper, controller; the
     controller's initial state), and the sample period of robocosim's controller FMU
@@ -320,15 +318,15 @@ def check_specs_start(specs, scenario) -> None:
     `scenario`; ScenarioError naming the configuration and what its runs would fail on."""
     from ..run.execution import Execution, fit_or_refuse
     from ..system.ssd import read_system
-    from .sweep import MONOLITHIC, _label, config_of, scenario_of
+    from .specs import MONOLITHIC, config_label, config_of, scenario_of
 
     system = read_system(scenario.system)
     checked, started, fmu_periods = set(), set(), {}
     for spec in specs:
         if (spec["algorithm"], spec["coupling"]) == MONOLITHIC or spec["repeat"]:
             continue  # the reference runs no FMU; a repeat is the same run
-        what = (f"the runs of {_label(config_of(spec))} at step {spec['step_size']:g} s would "
-                "all fail before their first step")
+        what = (f"the runs of {config_label(config_of(spec))} at step "
+                f"{spec['step_size']:g} s would all fail before their first step")
         config = [spec[k] for k in ("algorithm", "coupling", "controller")]
         params = json.loads(spec["params"])
         # the scenario's own check depends on the times and the configuration; its fit on
@@ -379,8 +377,6 @@ def _controller_fmu_periods(fit) -> dict[str, float]:
 def _check_fmu_period(name: str, period: float, h: float) -> None:
     """The controller FMU samples at t0 + n period and fails a step that passes one: a step
     must divide its period into a whole number of steps."""
-    from .sweep import period_fits
-
     if not period_fits(h, period):
         raise ScenarioError(
             f"--step-sizes {h:g}: the controller FMU '{name}' samples every {period:g} s (its "
@@ -405,3 +401,10 @@ def check_input_derivatives(plan, scenario) -> None:
                             f"{scenario.system} declares canInterpolateInputs (the pythonfmu "
                             "FMUs cannot); sweep it with a system that has one, e.g. "
                             "scenarios/sim2_vendor_motor.toml")
+
+def period_fits(h: float, period: float) -> bool:
+    """A controller period the step divides into a whole number >= 1 of steps (as
+    Scenario.controller_decimation requires)."""
+    ratio = period / h
+    n = round(ratio)
+    return n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, ratio)

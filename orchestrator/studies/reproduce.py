@@ -12,7 +12,6 @@ import math
 from pathlib import Path
 
 from ..common.errors import ScenarioError
-from ..core.observers import RunFilesWriter
 from ..outputs.metrics import compute_metrics
 from ..outputs.plots import (
     plot_currents,
@@ -21,7 +20,7 @@ from ..outputs.plots import (
     plot_signals,
     plot_task_error,
 )
-from ..outputs.run_files import write_csv
+from ..outputs.run_files import RunFilesWriter, write_csv
 from ..run.execution import run_scenario
 from ..system.scenario import load_scenario
 from .reference import cosim_error_mm, run_reference

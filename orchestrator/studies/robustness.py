@@ -26,7 +26,6 @@ criterion judges the same rows.
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import itertools
 import json
@@ -37,8 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..common.errors import ScenarioError
+from ..outputs.study_table import AXES, METRICS, StudyTable
 from .robustness_options import Criterion, Vary, meets
-from .robustness_table import AXES, METRICS, StudyTable
 from .runner import Progress, execute
 
 #: bisection rounds at most (a tolerance of 1e-4 of the range takes 14)
@@ -133,7 +132,8 @@ def run_one(spec: dict) -> dict:
     from ..outputs.metrics import compute_metrics
     from ..run.execution import run_scenario
     from . import worker_cache
-    from .sweep import input_digest, scenario_of
+    from .specs import scenario_of
+    from .sweep import input_digest
 
     row = {k: spec.get(k) for k in AXES}
     row.update(run_key=spec["run_key"], inputs=spec["inputs"],
@@ -379,15 +379,3 @@ def run_study(plan: RobustnessPlan, output_dir: Path, client, progress=True,
     result["wall_s"] = time.perf_counter() - t0
     result["files"] = write_outputs(plan, out, result)
     return result
-
-
-def write_csv(path: Path, rows: list[dict]) -> None:
-    """A table, non-finite numbers written as inf/-inf (never an empty cell that could
-    read as "not measured"), None as an empty cell."""
-    names = list(dict.fromkeys(k for r in rows for k in r)) or ["none"]
-    with path.open("w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=names)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if v is None else repr(v) if isinstance(v, float) else v)
-                        for k, v in r.items()})

@@ -17,13 +17,10 @@ from types import SimpleNamespace
 
 from ..common.errors import ScenarioError
 from ..common.typed_text import is_decimal
+from ..outputs.study_table import CRITERION_METRICS
 
 #: the metrics a criterion may name: what metrics.compute_metrics measures of a run's
 #: signals (bookkeeping such as steps or wall time is no criterion)
-CRITERION_METRICS = (
-    "max_task_error_mm", "min_task_error_mm", "rms_task_error_mm", "final_task_error_mm",
-    "rms_task_error_first_half_mm", "rms_task_error_second_half_mm", "max_joint_error_mrad",
-    "max_voltage_V", "max_current_A", "max_current_error_A", "max_current_error_after_50ms_A")
 MAX_SAMPLES = 10_000
 MIN_MARGIN_TOL, MAX_MARGIN_TOL = 1e-4, 0.5
 

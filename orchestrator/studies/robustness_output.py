@@ -3,10 +3,9 @@ study.json (what was asked and of which inputs), the figures, and a table on std
 
 from __future__ import annotations
 
+import csv
 import sys
 from pathlib import Path
-
-from .robustness import write_csv
 
 
 def write_outputs(plan, out: Path, result: dict) -> list[Path]:
@@ -97,3 +96,15 @@ def _digests(scenario: Path) -> dict:
     sc = load_scenario(scenario)
     system = read_system(sc.system)
     return digests(sc.path, sc.system, {**system.components, **sc.replace})
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """A table, non-finite numbers written as inf/-inf (never an empty cell that could
+    read as "not measured"), None as an empty cell."""
+    names = list(dict.fromkeys(k for r in rows for k in r)) or ["none"]
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=names)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if v is None else repr(v) if isinstance(v, float) else v)
+                        for k, v in r.items()})

@@ -8,7 +8,7 @@ import os
 import sys
 
 from ..common.errors import ScenarioError
-from .table import AXES
+from ..outputs.run_table import AXES
 
 
 class Progress:

@@ -47,25 +47,16 @@ from pathlib import Path
 
 from ..common.errors import ScenarioError
 from ..common.typed_text import decimal_value, is_decimal
-from .checks import check_bisect_tol, check_plan, positive_finite, runnable
+from ..outputs.run_table import AXES, COLUMNS, MARGIN, METRICS, RunTable
+from .checks import check_bisect_tol, check_plan, period_fits, positive_finite, runnable
 from .margin import MarginSettings
 from .runner import Progress, execute, make_client
-from .table import AXES, COLUMNS, MARGIN, METRICS, RunTable
+from .specs import MONOLITHIC, config_label, config_of, scenario_of
 
 #: bisection rounds at most (from a bracket of 10x to 1e-5 takes 22)
 MAX_BISECT_ROUNDS = 40
 #: rounds of the margin's root at most (secant rounds: a few suffice)
 MAX_ROOT_ROUNDS = 20
-#: the monolithic reference as a configuration: (algorithm, coupling)
-MONOLITHIC = ("monolithic", "controller-period")
-
-
-def period_fits(h: float, period: float) -> bool:
-    """A controller period the step divides into a whole number >= 1 of steps (as
-    Scenario.controller_decimation requires)."""
-    ratio = period / h
-    n = round(ratio)
-    return n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, ratio)
 
 
 @dataclass(frozen=True)
@@ -155,38 +146,6 @@ def run_key(spec: dict) -> str:
                                  "controller_period", "margin")}
     body["margin_only"] = spec["phase"] == "root"
     return hashlib.sha1(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def config_of(row: dict, by_period: bool = False) -> tuple:
-    """What a configuration is: everything but the step and the repeat; with a controller
-    period axis (`by_period`), the period too (the monolithic reference spans periods)."""
-    period = ""
-    if by_period and (row["algorithm"], row["coupling"]) != MONOLITHIC:
-        period = float(row["controller_period"])
-    return (row["algorithm"], row["coupling"], row["controller"], period, row["params"])
-
-
-def scenario_of(spec: dict):
-    """The scenario of a run's spec (a sweep's or a study's row): every axis and value
-    applied, checked; loaded once a worker (worker_cache)."""
-    from . import worker_cache
-
-    sc = worker_cache.scenario(spec["scenario"], spec["inputs"])  # loaded once a worker
-    sc.step_size = spec["step_size"]
-    sc.controller_period = spec["controller_period"]
-    if (spec["algorithm"], spec["coupling"]) != MONOLITHIC:
-        sc.algorithm, sc.coupling = spec["algorithm"], spec["coupling"]
-    if spec.get("stop_time") is not None:
-        sc.stop_time = spec["stop_time"]
-    if spec["controller"] and spec["controller"] != sc.controller:
-        sc.controller, sc.controller_parameters = spec["controller"], {}
-    for name, value in json.loads(spec["params"]).items():
-        if name.startswith("controller.") and sc.controller:  # else: an FMU's, as --set does
-            sc.controller_parameters[name.split(".", 1)[1]] = value
-        else:
-            sc.start_values[name] = value
-    sc.check()
-    return sc
 
 
 def _reference_metrics(sc, compute_metrics) -> dict:
@@ -639,14 +598,6 @@ def margin_roots(plan, table, client, tol, log) -> dict:
     return brackets
 
 
-def _label(cfg) -> str:
-    alg, cpl, ctl, period, par = cfg
-    params = json.loads(par) if par else {}
-    extra = "".join(f", {k}={v}" for k, v in params.items())
-    at = f", controller period {period:g} s" if period != "" else ""
-    return f"{alg}/{cpl}" + (f"/{ctl}" if ctl else "") + at + extra
-
-
 def _error_at(rows, cfg, h, config_of_row):
     vals = []
     for r in rows:
@@ -700,7 +651,7 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
     thresholds, roots = result["threshold_max_stable_step"], result["max_stable_step"]
     margin_limit = {c: b["root"] for c, b in roots.items()}
     rows = []
-    for c in sorted(thresholds, key=_label):
+    for c in sorted(thresholds, key=config_label):
         hs, hu = thresholds[c]
         b = roots.get(c, {"lo": None, "hi": None, "root": None, "m_lo": None, "m_hi": None,
                           "evaluations": 0})
@@ -716,7 +667,7 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
         else:
             verdict = (f"< {min(plan.step_sizes):g}" if hs is None else
                        (f">= {hs:g}" if hu is None else f"{hs:.4g}"))
-        rows.append({"configuration": _label(c), "max_stable_step": b["root"],
+        rows.append({"configuration": config_label(c), "max_stable_step": b["root"],
                      "max_stable_step_text": _margin_text(b, plan.step_sizes),
                      "margin_bracket_low_s": b["lo"], "margin_at_low_per_s": b["m_lo"],
                      "margin_bracket_high_s": b["hi"], "margin_at_high_per_s": b["m_hi"],
@@ -753,8 +704,8 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
     try:
         from .plots import plot_margins, plot_sweep
 
-        plot_sweep(all_rows, out, stable, _label, plan.config_of)
-        plot_margins(all_rows, out, _label, plan.config_of, margin_limit, MONOLITHIC)
+        plot_sweep(all_rows, out, stable, config_label, plan.config_of)
+        plot_margins(all_rows, out, config_label, plan.config_of, margin_limit, MONOLITHIC)
     except Exception as err:  # plots never cost the table
         print(f"plots not written: {err}", file=sys.stderr)
 

@@ -100,8 +100,6 @@ def validate_file(path: Path) -> list[str]:
 
     problems = [f"{path}: {p}" for p in validate_fmu(str(path))]
     if not problems:  # the code starts its parameters where the description says
-        from ..core.declared_starts import parameter_start_problems
-
         problems = parameter_start_problems(path)
     return problems
 
@@ -127,3 +125,23 @@ def _validate_system(path: Path) -> list[str]:
 
         problems += fit_system(s, {}, {}).problems
     return problems
+
+
+def parameter_start_problems(path) -> list[str]:
+    """`robocosim validate`'s form of the check: instantiate the FMU at `path`, enter
+    initialization mode (where Fmi2Slave/Fmi3Slave compare), free it; the problem, or []."""
+    from ..core.slave import open_slave
+
+    try:
+        slave = open_slave(path, "validate", logging_on=False)
+    except RobocosimError as err:
+        return [str(err)]
+    try:
+        slave.setup(0.0)
+        slave.enter_initialization_mode()
+    except RobocosimError as err:
+        return [str(err)]
+    finally:
+        slave.free()
+    return []
+

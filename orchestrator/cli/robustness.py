@@ -100,16 +100,15 @@ def _names(text: str, allowed, option: str) -> list[str]:
 def plan_from_args(args):
     """The plan of the command line, every option checked (ScenarioError by name);
     (plan, notes for the user)."""
-    from ..system.scenario import ALGORITHMS, COUPLINGS, load_scenario
-    from .checks import (
+    from ..studies.checks import (
         check_combinations,
         check_scheduler,
         check_specs_start,
         check_times,
         check_workers,
     )
-    from .robustness import MAX_RUNS, RobustnessPlan, count_runs
-    from .robustness_options import (
+    from ..studies.robustness import MAX_RUNS, RobustnessPlan, count_runs
+    from ..studies.robustness_options import (
         CRITERION_METRICS,
         check_margin_tol,
         check_names,
@@ -118,7 +117,8 @@ def plan_from_args(args):
         parse_front,
         parse_vary,
     )
-    from .sweep import parse_floats
+    from ..studies.sweep import parse_floats
+    from ..system.scenario import ALGORITHMS, COUPLINGS, load_scenario
 
     check_workers(args.workers)
     check_scheduler(args.scheduler, args.scheduler_timeout)
@@ -187,7 +187,7 @@ def _check_measurable(plan, scenario) -> None:
 
 
 def _period_notes(plan, scenario) -> list[str]:
-    from .robustness import whole_multiple
+    from ..studies.robustness import whole_multiple
 
     if plan.controller_periods == [None]:
         return []
@@ -211,7 +211,7 @@ def prepare_output(out: Path):
     """The study's folder locked (until the study and its report are written), refused
     when busy or holding another kind of result (run_folder); its runs.csv checked."""
     from ..outputs.run_folder import claim_study_folder
-    from .robustness_table import StudyTable
+    from ..outputs.study_table import StudyTable
 
     if not str(out).strip():
         raise ScenarioError("--output-dir '': give a folder")
@@ -237,20 +237,20 @@ def _study_in(args, plan, notes, out) -> int:
     import signal
     import threading
 
-    from ..cli.main import (
+    from ..studies.robustness import LazyClient, run_study
+    from ..studies.runner import make_client
+    from .common import (
         EXIT_INTERRUPTED,
         EXIT_SIGTERM,
         EXIT_SIGTERM_SAID,
         EXIT_STOPPED,
-        _terminate_as_exit,
+        terminate_as_exit,
     )
-    from .robustness import LazyClient, run_study
-    from .runner import make_client
 
     for note in notes:
         print(f"robocosim: note: {note}", file=sys.stderr)
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate_as_exit) if main_thread else None
+    previous = signal.signal(signal.SIGTERM, terminate_as_exit) if main_thread else None
     try:
         client = LazyClient(lambda: make_client(args.scheduler, args.workers,
                                                 args.scheduler_timeout))

@@ -1,6 +1,6 @@
 """runs.csv of a robustness study: one row per run, appended as results arrive.
 
-The sweep's RunTable (studies/table.py), subclassed with the robustness study's columns: the
+The sweep's RunTable (outputs/run_table.py), subclassed with the robustness study's columns: the
 controller period is an axis, and every metric a criterion may name is kept, so that a
 rerun with another criterion judges the same rows again instead of running them. Rows
 are written whole and flushed; a torn last row (a killed study) is dropped with one
@@ -10,8 +10,13 @@ file is locked while a study writes it.
 
 from __future__ import annotations
 
-from .robustness_options import CRITERION_METRICS
-from .table import RunTable
+from .run_table import RunTable
+
+#: the metrics a robustness criterion may name (studies/robustness_options.py)
+CRITERION_METRICS = (
+    "max_task_error_mm", "min_task_error_mm", "rms_task_error_mm", "final_task_error_mm",
+    "rms_task_error_first_half_mm", "rms_task_error_second_half_mm", "max_joint_error_mrad",
+    "max_voltage_V", "max_current_A", "max_current_error_A", "max_current_error_after_50ms_A")
 
 AXES = ("step_size", "algorithm", "coupling", "controller", "controller_period", "params",
         "repeat", "phase")

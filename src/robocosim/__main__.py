@@ -1,0 +1,7 @@
+"""``python -m robocosim``: the ``robocosim`` command."""
+
+import sys
+
+from robocosim.orchestrator.cli.main import console_main
+
+sys.exit(console_main())
