@@ -6,8 +6,8 @@ import zipfile
 import pytest
 from conftest import ROOT, SCENARIOS, requires_c_compiler
 from robocosim.fmus.build import NOT_BUILT_SUFFIX
-from robocosim.orchestrator import native
 from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.core import native
 
 FMUS = ROOT / "fmus"
 

@@ -18,10 +18,11 @@ import zipfile
 import numpy as np
 import pytest
 from conftest import ROOT, SCENARIOS
-from robocosim.orchestrator import budget, fmu_check
 from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common import budget
 from robocosim.orchestrator.common.errors import FmuError, ScenarioError
 from robocosim.orchestrator.common.jsonio import dumps_strict
+from robocosim.orchestrator.core import fmu_check
 from robocosim.orchestrator.core.observers import TimeSeriesRecorder
 from robocosim.orchestrator.outputs.run_folder import FolderLock
 from robocosim.orchestrator.run.execution import run_scenario

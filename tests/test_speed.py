@@ -244,7 +244,7 @@ def _rezip(src, dst, edit):
 
 
 def test_an_edited_fmu_is_unpacked_afresh(fmus, tmp_path, monkeypatch):
-    from robocosim.orchestrator import fmu_cache
+    from robocosim.orchestrator.core import fmu_cache
 
     monkeypatch.setenv("ROBOCOSIM_FMU_CACHE", str(tmp_path / "cache"))
     fmu = tmp_path / "Motor.fmu"

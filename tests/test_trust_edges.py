@@ -8,8 +8,8 @@ import re
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator import run_folder
 from robocosim.orchestrator.cli.main import main, make_parser
+from robocosim.orchestrator.outputs import run_folder
 from robocosim.orchestrator.outputs.run_folder import LOCK_NAME, FolderBusy, FolderLock
 from robocosim.orchestrator.outputs.run_table import RunTable
 from robocosim.orchestrator.outputs.study_table import StudyTable
@@ -470,7 +470,7 @@ def test_a_controller_fmu_runs_metrics_read_back_in_blocks_are_the_same(fmus, tm
     sample in the next row is taken across a block's end too."""
     from types import SimpleNamespace
 
-    from robocosim.orchestrator import metrics as metrics_module
+    from robocosim.orchestrator.outputs import metrics as metrics_module
     from robocosim.orchestrator.system.scenario import load_scenario
 
     m, r = _run_metrics(tmp_path, "sim2_closed_loop", stop="0.06")

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..common.errors import ScenarioError, SystemError_
-from ..system.ssd import SystemStructure
+from .structure import SystemStructure
 
 
 def is_python_fmu(slave) -> bool:
