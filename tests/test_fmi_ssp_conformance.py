@@ -36,8 +36,8 @@ def std(tmp_path_factory) -> dict[str, Path]:
 
 
 def run(system: Path, stepper="python", algorithm=None, outputs=(), power_bonds=()):
-    from robocosim.orchestrator.execution import run_scenario
-    from robocosim.orchestrator.scenario import scenario_from_system
+    from robocosim.orchestrator.run.execution import run_scenario
+    from robocosim.orchestrator.system.scenario import scenario_from_system
 
     sc = scenario_from_system(system)
     sc.outputs, sc.power_bonds = list(outputs), [list(b) for b in power_bonds]
@@ -47,7 +47,7 @@ def run(system: Path, stepper="python", algorithm=None, outputs=(), power_bonds=
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "robocosim.orchestrator.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "robocosim", *map(str, args)],
                           capture_output=True, text=True)
 
 
