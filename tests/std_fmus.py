@@ -109,10 +109,12 @@ def build(out: Path) -> dict[str, Path]:
 
 
 def write_ssd(folder: Path, components: dict[str, Path], connections, *, stop=1.0, step=0.1,
-              system_connectors=(), values=None) -> Path:
+              system_connectors=(), values=None, declare=False) -> Path:
     """A plain SSP 1.0 system in `folder`: `connections` as ("a.x", "b.u") or
     ("a.x", "b.u", factor, offset); `system_connectors` as (name, kind, type[, unit]);
-    `values`: {"instance.variable": value} as a component parameter binding each."""
+    `values`: {"instance.variable": value} as a component parameter binding each;
+    `declare`: the components' connected variables declared as connectors (libcosim
+    wants them)."""
     import html
 
     values = values or {}
@@ -129,8 +131,22 @@ def write_ssd(folder: Path, components: dict[str, Path], connections, *, stop=1.
                    f'<ssv:ParameterSet version="1.0" name="p"><ssv:Parameters>{params}'
                    f'</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>'
                    f'</ssd:ParameterBinding></ssd:ParameterBindings>') if bound else ""
+        declared = ""
+        if declare:  # each connected variable as a connector, typed as its FMU says
+            from fmpy import read_model_description
+
+            kinds = {v.name: v for v in read_model_description(
+                str(folder / fmu)).modelVariables}
+            used = [(c[0].split(".")[1], "output") for c in connections
+                    if c[0].split(".")[0] == name] + [
+                (c[1].split(".")[1], "input") for c in connections
+                if c[1].split(".")[0] == name]
+            declared = "<ssd:Connectors>" + "".join(
+                f'<ssd:Connector name="{n}" kind="{k}"><ssc:{kinds[n].type}/></ssd:Connector>'
+                for n, k in dict(used).items()) + "</ssd:Connectors>"
         elements.append(f'<ssd:Component name="{name}" source="{html.escape(str(fmu))}" '
-                        f'type="application/x-fmu-sharedlibrary">{binding}</ssd:Component>')
+                        f'type="application/x-fmu-sharedlibrary">{declared}{binding}'
+                        "</ssd:Component>")
 
     def endpoint(side, text):
         inst, _, var = text.rpartition(".")
@@ -156,7 +172,8 @@ def write_ssd(folder: Path, components: dict[str, Path], connections, *, stop=1.
         '<ssd:SystemStructureDescription version="1.0" name="std" '
         'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
         'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
-        'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">'
+        'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+        'xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations">'
         '<ssd:System name="std">'
         + (f"<ssd:Connectors>{connectors}</ssd:Connectors>" if connectors else "")
         + f'<ssd:Elements>{"".join(elements)}</ssd:Elements>'
@@ -165,7 +182,8 @@ def write_ssd(folder: Path, components: dict[str, Path], connections, *, stop=1.
         + (f"<ssd:Units>{unit_defs}</ssd:Units>" if unit_defs else "")
         + f'<ssd:DefaultExperiment startTime="0" stopTime="{stop!r}">'
         '<ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
-        f'<osp:FixedStepAlgorithm xmlns:osp="http://opensimulationplatform.com/SSP/'
-        f'OSPAnnotations" baseStepSize="{step!r}"/></ssc:Annotation></ssd:Annotations>'
+        '<osp:Algorithm>'
+        f'<osp:FixedStepAlgorithm baseStepSize="{step!r}"/></osp:Algorithm>'
+        "</ssc:Annotation></ssd:Annotations>"
         "</ssd:DefaultExperiment></ssd:SystemStructureDescription>\n")
     return ssd

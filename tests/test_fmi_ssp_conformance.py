@@ -381,3 +381,43 @@ def test_what_the_bus_cannot_carry_is_refused_by_name(std, tmp_path, links, refu
     system = std_fmus.write_ssd(tmp_path / "s", comps, links, stop=0.2)
     done = cli("run", system, "--no-plots", "--output-dir", tmp_path / "o")
     assert done.returncode == 2 and refusal in done.stderr
+
+
+def test_a_chain_gives_libcosims_rows(std, tmp_path):
+    """libcosim (OSP) runs the same plain SSD: it also sets connected inputs in
+    initialization, so C is not one step late; every row after t0 agrees bit for bit."""
+    import shutil
+
+    from conftest import import_optional
+
+    libcosim = import_optional("libcosimpy.CosimExecution")
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    folder = tmp_path / "chain"
+    folder.mkdir()
+    shutil.copy(std["Feedthrough"], folder / "Feedthrough.fmu")  # libcosim: relative sources
+    links = [("A.r_out", "B.r_in", 0.5, 0.0), ("B.r_out", "C.r_in", -4.0, -0.25)]
+    system = std_fmus.write_ssd(folder, {n: Path("Feedthrough.fmu") for n in "ABC"}, links,
+                                stop=0.3, declare=True)
+    log_output_level(CosimLogLevel.ERROR)
+    ex = libcosim.CosimExecution.from_ssp_file(str(folder), step_size=int(round(H * 1e9)))
+    index = {s.name.decode(): s.index for s in ex.slave_infos()}
+    refs = {n: {v.name.decode(): v.reference for v in ex.slave_variables(i)}
+            for n, i in index.items()}
+    ex.real_initial_value(index["A"], refs["A"]["r_in"], 3.0)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    theirs = []
+    for _ in range(3):
+        ex.step(1)
+        theirs.append([obs.last_real_values(index[n], [refs[n]["r_out"]])[0] for n in "ABC"])
+    ex.stop()
+    from robocosim.orchestrator.run.execution import run_scenario
+    from robocosim.orchestrator.system.scenario import scenario_from_system
+
+    sc = scenario_from_system(system)
+    sc.start_values = {"A.r_in": 3.0}
+    ours = run_scenario(sc).results
+    assert [[row[f"{n}.r_out"] for n in "ABC"] for row in ours[1:]] == theirs
+    assert theirs[0] == [3.0, 1.5, -6.25]
