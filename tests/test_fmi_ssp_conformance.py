@@ -288,6 +288,7 @@ def test_a_unit_on_one_side_passes_unconverted_with_a_warning_or_is_refused_when
     assert list(rows["Br_out"]) == [2.0, 2.0, 2.0]
     check = cli("check", system)
     assert check.returncode == 0 and "warning: " in check.stdout and warning in check.stdout
+    assert cli("check", system, "--strict-units").returncode == 1  # one problem
     strict = cli("run", system, "--no-plots", "--output-dir", tmp_path / "o2",
                  "--strict-units")
     assert strict.returncode != 0 and "strict_units refuses it" in strict.stderr

@@ -36,6 +36,8 @@ def _check(args) -> int:
     from ..system.ssd import read_system
 
     scenario = load_target(args.scenario)
+    if args.strict_units:
+        scenario.strict_units = True
     system = read_system(scenario.system)
     fit = fit_system(system, scenario.replace, scenario.ports, scenario)
     report, problems = compatibility_report(scenario, system, fit)
@@ -62,4 +64,7 @@ def add_parser(sub, common, command) -> None:
                 "exit codes: the number of problems found (0: it fits; at most 125); a "
                 "scenario that cannot be read\nalso exits 2, with one line on stderr")
     c.add_argument("scenario", type=Path, help="the scenario file (.toml)")
+    c.add_argument("--strict-units", action="store_true",
+                   help="count a connection with a unit on one side only as a problem "
+                        "(default: a warning)")
     c.set_defaults(func=_check)
