@@ -187,3 +187,49 @@ def write_ssd(folder: Path, components: dict[str, Path], connections, *, stop=1.
         "</ssc:Annotation></ssd:Annotations>"
         "</ssd:DefaultExperiment></ssd:SystemStructureDescription>\n")
     return ssd
+
+
+STOPPER3 = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="Stopper3" instantiationToken="{std-stopper3-1}"
+  generationTool="robocosim tests/std_fmus.py" variableNamingConvention="flat">
+  <CoSimulation modelIdentifier="Stopper3" canHandleVariableCommunicationStepSize="true"
+    canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false"/>
+  <DefaultExperiment startTime="0" stopTime="1" stepSize="0.1"/>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
+    <Float64 name="y" valueReference="1" causality="output" variability="continuous"/>
+    <Float64 name="stop_at" valueReference="2" causality="parameter" variability="fixed"
+      start="0.95"/>
+    <Boolean name="terminate" valueReference="3" causality="parameter" variability="fixed"
+      start="true"/>
+  </ModelVariables>
+  <ModelStructure><Output valueReference="1"/></ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def build_fmi3_stopper(out: Path) -> Path:
+    """Stopper3.fmu: FMI 3.0's binaries folder is named by the platform tuple
+    (x86_64-linux), not FMI 2.0's linux64, so it is zipped here."""
+    import subprocess
+    import tempfile
+    import zipfile
+
+    from fmpy import platform_tuple, sharedLibraryExtension
+    from robocosim.fmus.cfmu import CompileError, c_compiler, first_error, fmi_headers
+
+    cc, why = c_compiler()
+    if cc is None:
+        raise CompileError(why, missing_compiler=True)
+    fmu = Path(out) / "Stopper3.fmu"
+    with tempfile.TemporaryDirectory() as tmp:
+        lib = Path(tmp) / f"Stopper3{sharedLibraryExtension}"
+        done = subprocess.run([*cc, "-O2", "-shared", "-fPIC", "-std=c99", f"-I{fmi_headers()}",
+                               str(SOURCES / "stopper3.c"), "-o", str(lib)],
+                              capture_output=True, text=True)
+        if done.returncode:
+            raise CompileError(f"compiling stopper3.c failed: {first_error(done.stderr)}")
+        with zipfile.ZipFile(fmu, "w") as z:
+            z.writestr("modelDescription.xml", STOPPER3)
+            z.write(lib, f"binaries/{platform_tuple}/{lib.name}")
+    return fmu

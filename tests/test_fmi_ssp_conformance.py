@@ -422,3 +422,30 @@ def test_a_chain_gives_libcosims_rows(std, tmp_path):
     ours = run_scenario(sc).results
     assert [[row[f"{n}.r_out"] for n in "ABC"] for row in ours[1:]] == theirs
     assert theirs[0] == [3.0, 1.5, -6.25]
+
+
+@pytest.mark.parametrize("terminate", [True, False])
+def test_an_fmi3_step_that_returns_early_ends_or_stops_the_run_as_fmpy_does(
+        std, tmp_path, terminate):
+    """FMI 3.0: earlyReturn at lastSuccessfulTime 0.95 s, with terminateSimulation (the
+    run complete, as fmpy's simulate_fmu ends) or without (the run stops, exit 1)."""
+    from fmpy import simulate_fmu
+
+    fmu = std_fmus.build_fmi3_stopper(tmp_path)
+    system = std_fmus.write_ssd(tmp_path / "s", {"S": fmu}, [], stop=1.5,
+                                values={"S.terminate": terminate})
+    out = tmp_path / "out"
+    done = cli("run", system, "--no-plots", "--output-dir", out)
+    ours = np.genfromtxt(out / "results.csv", delimiter=",", names=True)
+    if terminate:
+        assert done.returncode == 0, done.stderr
+        assert "S ended the simulation at t = 0.95 s (terminateSimulation" in done.stderr
+        fmpys = simulate_fmu(str(fmu), stop_time=1.5, output_interval=H,
+                             early_return_allowed=True)
+        np.testing.assert_allclose(ours["Sy"], fmpys["y"], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(ours["time"], fmpys["time"], rtol=0, atol=1e-15)
+    else:
+        assert done.returncode == 1
+        assert ("S: fmi3DoStep returned early in the step from t = 0.9 s; its last "
+                "successful time is 0.95 s") in done.stderr
+        assert ours["time"][-1] == pytest.approx(0.9)

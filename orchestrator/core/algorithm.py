@@ -40,16 +40,22 @@ def discarded(port, t: float) -> StepDiscarded:
     from .slave import errors_logged
 
     terminated, last = port.slave.stop_status(t)
+    fmi3 = port.slave.fmi_version.startswith("3")
+    call = "fmi3DoStep" if fmi3 else "fmi2DoStep"
     if terminated and errors_logged.get(port.name):  # an error, whatever the flag says
-        return StepDiscarded(f"{port.slave.describe_failure('fmi2DoStep', DISCARD)} at "
+        return StepDiscarded(f"{port.slave.describe_failure(call, DISCARD)} at "
                              f"t = {t:.10g} s", port.name, last, False)
     if terminated:
+        flag = "terminateSimulation" if fmi3 else "fmi2Terminated"
         return StepDiscarded(f"{port.name} ended the simulation at t = {last:.10g} s "
-                             f"(fmi{port.slave.fmi_version[0]}Terminated in the step from "
-                             f"t = {t:.10g} s)", port.name, last, True)
-    return StepDiscarded(f"{port.slave.describe_failure('fmi2DoStep', DISCARD)} in the step "
-                         f"from t = {t:.10g} s; its last successful time is {last:.10g} s "
-                         "and it does not ask to end the simulation", port.name, last, False)
+                             f"({flag} in the step from t = {t:.10g} s)", port.name, last,
+                             True)
+    early = fmi3 and getattr(port.slave, "last_step_status", DISCARD) != DISCARD
+    said = (f"{port.name}: fmi3DoStep returned early" if early
+            else port.slave.describe_failure(call, DISCARD))
+    return StepDiscarded(f"{said} in the step from t = {t:.10g} s; its last successful time "
+                         f"is {last:.10g} s and it does not ask to end the simulation",
+                         port.name, last, False)
 
 
 def _fail(port, call, status, t):

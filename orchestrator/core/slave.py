@@ -423,7 +423,7 @@ class Fmi3Slave(Fmi2Slave):
         def do_step(c, t, h, new):
             # FMI 3.0 4.2.1: terminateSimulation, or an early return before t + h, is the
             # FMU stopping: reported as FMI 2.0's discard, explained by stop_status
-            status = step(c, t, h, True, *refs)
+            status = self.last_step_status = step(c, t, h, True, *refs)
             if status <= WARNING and (flags[1].value or (flags[2].value
                                                          and last.value < t + h)):
                 return DISCARD
