@@ -202,8 +202,10 @@ STOPPER3 = """<?xml version="1.0" encoding="UTF-8"?>
       start="0.95"/>
     <Boolean name="terminate" valueReference="3" causality="parameter" variability="fixed"
       start="true"/>
+    <Int32 name="count" valueReference="4" causality="output" variability="discrete"
+      initial="exact" start="0"/>
   </ModelVariables>
-  <ModelStructure><Output valueReference="1"/></ModelStructure>
+  <ModelStructure><Output valueReference="1"/><Output valueReference="4"/></ModelStructure>
 </fmiModelDescription>
 """
 

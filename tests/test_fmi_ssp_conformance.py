@@ -444,6 +444,7 @@ def test_an_fmi3_step_that_returns_early_ends_or_stops_the_run_as_fmpy_does(
                              early_return_allowed=True)
         np.testing.assert_allclose(ours["Sy"], fmpys["y"], rtol=0, atol=1e-15)
         np.testing.assert_allclose(ours["time"], fmpys["time"], rtol=0, atol=1e-15)
+        assert list(ours["Scount"]) == list(fmpys["count"])  # an Int32 output
     else:
         assert done.returncode == 1
         assert ("S: fmi3DoStep returned early in the step from t = 0.9 s; its last "

@@ -4,7 +4,8 @@
  * Written from the standard for robocosim's tests. Only the functions a co-simulation
  * master calls here are implemented; every other FMI 3.0 symbol (fmpy binds all of them
  * when it loads the library) returns fmi3Error and is never called.
- * Value references: 0 time, 1 y, 2 stop_at (Float64); 3 terminate (Boolean). */
+ * Value references: 0 time, 1 y, 2 stop_at (Float64); 3 terminate (Boolean); 4 count
+ * (Int32 output: the steps done). */
 #include <stdbool.h>
 #include <stdlib.h>
 #include <string.h>
@@ -12,7 +13,7 @@
 #include "fmi3PlatformTypes.h"
 
 typedef enum { OK = 0, ERROR = 3 } Status;
-typedef struct { double t, y, stop_at; bool terminate, ended; } Instance;
+typedef struct { double t, y, stop_at; bool terminate, ended; int count; } Instance;
 
 const char *fmi3GetVersion(void) { return "3.0"; }
 int fmi3SetDebugLogging(void *c, bool on, size_t n, const char *const k[]) {
@@ -80,6 +81,16 @@ int fmi3SetBoolean(void *c, const unsigned vr[], size_t n, const bool v[], size_
     return OK;
 }
 
+int fmi3GetInt32(void *c, const unsigned vr[], size_t n, int v[], size_t nv) {
+    size_t k;
+    (void)nv;
+    for (k = 0; k < n; k++) {
+        if (vr[k] != 4) return ERROR;
+        v[k] = ((Instance *)c)->count;
+    }
+    return OK;
+}
+
 int fmi3DoStep(void *c, double t, double h, bool nsp, bool *event, bool *terminate,
                bool *early, double *last) {
     Instance *x = (Instance *)c;
@@ -97,6 +108,7 @@ int fmi3DoStep(void *c, double t, double h, bool nsp, bool *event, bool *termina
         return OK;
     }
     x->t = x->y = t + h;
+    x->count += 1;
     *last = x->t;
     return OK;
 }
@@ -122,7 +134,6 @@ int fmi3GetEventIndicators(void) { return ERROR; }
 int fmi3GetFMUState(void) { return ERROR; }
 int fmi3GetFloat32(void) { return ERROR; }
 int fmi3GetInt16(void) { return ERROR; }
-int fmi3GetInt32(void) { return ERROR; }
 int fmi3GetInt64(void) { return ERROR; }
 int fmi3GetInt8(void) { return ERROR; }
 int fmi3GetIntervalDecimal(void) { return ERROR; }
