@@ -15,11 +15,21 @@ Each law declares its parameters' types (``PARAMETERS``, controllers/params.py);
 ``parameter_spec(name)`` lists them, ``parse_parameter(name, param, text)`` reads a
 command-line value against its type, and ``make_controller`` refuses any value
 that does not fit, by name.
+
+A law of one's own is a DiscreteController subclass named ``module:Class`` or
+``file.py:Class`` in a scenario, or registered in the entry point group
+``robocosim.controllers`` (controllers/registry.py, docs/controllers.md).
 """
 
-from .base import DiscreteController
+from .base import DiscreteController, PlantNeed
 from .params import Spec
-from .registry import CONTROLLERS, make_controller, parameter_spec, parse_parameter
+from .registry import (
+    CONTROLLERS,
+    controller_class,
+    make_controller,
+    parameter_spec,
+    parse_parameter,
+)
 
-__all__ = ["CONTROLLERS", "DiscreteController", "Spec", "make_controller", "parameter_spec",
-           "parse_parameter"]
+__all__ = ["CONTROLLERS", "DiscreteController", "PlantNeed", "Spec", "controller_class",
+           "make_controller", "parameter_spec", "parse_parameter"]

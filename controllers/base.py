@@ -10,9 +10,30 @@ its own state between samples. The master holds its commands between samples
 Its parameters are declared in ``PARAMETERS`` (name -> controllers.params.Spec:
 kind, default, bounds, choices); every value is checked against its
 declaration when the controller is made.
+
+What it needs to know of the plant before its first sample (the arm's true link
+lengths, for the paper's laws) it declares in ``PLANT`` (name -> :class:`PlantNeed`);
+the master resolves each from where the scenario's ``[plant]`` table says (an FMU
+parameter, a system parameter connector or a number), else from the need's
+declared default source, converted to the need's unit, or refuses the run naming
+what is missing. A law that declares needs takes them as ``plant`` when made.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class PlantNeed:
+    """`size` numbers in `unit` that a law needs from the plant: `doc` says what they are;
+    `default`, where they come from when the scenario's [plant] table does not say
+    (FMU parameters ``instance.variable`` or system parameter connectors)."""
+
+    doc: str
+    size: int
+    unit: str
+    default: tuple[str, ...] = ()
 
 
 class DiscreteController:
@@ -24,16 +45,20 @@ class DiscreteController:
     PARAMETERS: dict = {}
     #: parameter name -> default, derived from PARAMETERS (for callers that read defaults)
     DEFAULTS: dict = {}
+    #: what the law needs from the plant: name -> PlantNeed (see the module's docstring)
+    PLANT: dict = {}
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if "DEFAULTS" not in cls.__dict__:
             cls.DEFAULTS = {name: spec.default for name, spec in cls.PARAMETERS.items()}
 
-    def __init__(self, dt: float):
+    def __init__(self, dt: float, plant: dict | None = None):
         if not dt > 0.0:
             raise ValueError(f"controller period dt = {dt!r} s must be > 0")
         self.dt = float(dt)
+        #: the PLANT quantities as the master resolved them (name -> tuple of floats)
+        self.plant = dict(plant or {})
 
     def reset(self) -> None:
         """Forget the state of a previous run."""
@@ -42,9 +67,14 @@ class DiscreteController:
         """(commands, signals) at sample time t [s] from measurements y."""
         raise NotImplementedError
 
-    def initial_state(self, true_lengths: tuple[float, float]):
-        """(q0, qd0) of the arm for which this law starts with zero tracking error."""
-        raise NotImplementedError
+    def start_values(self) -> dict[str, float]:
+        """The start values (system parameter connectors) with which the plant starts as
+        this law wants it (``[initial_state] from_controller``); none by default."""
+        return {}
+
+    def check_plant(self, t0: float, starts: bool = True) -> None:
+        """Refuse (ValueError, one line) a plant this law cannot control as it is set up:
+        e.g. a path out of the arm's reach. `starts`: also the start values it asks for."""
 
     def describe(self) -> dict:
         """Parameters as written into a run's metadata."""

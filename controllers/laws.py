@@ -11,11 +11,17 @@ from __future__ import annotations
 import math
 from math import hypot
 
-from robocosim.models.kinematics import ikine_angles, jacobian_dot_entries, jacobian_entries
+from robocosim.models.arm import ArmParameters
+from robocosim.models.kinematics import (
+    WorkspaceError,
+    ikine_angles,
+    jacobian_dot_entries,
+    jacobian_entries,
+)
 from robocosim.models.motor import MotorParameters
 from robocosim.models.trajectory import Circle
 
-from .base import DiscreteController
+from .base import DiscreteController, PlantNeed
 from .nominal import DYNAMICS, NominalModel, PathTable, flat_reference, inv2
 from .params import Bool, Choice, Float, Pair, check_parameters
 from .robust import FORMS, robust_term
@@ -39,7 +45,17 @@ def _json_ready(value):
 
 
 class PaperLaw(DiscreteController):
-    """Parameters shared by all laws: nominal model, path, robust-term form."""
+    """Parameters shared by all laws: nominal model, path, robust-term form.
+
+    The plant: the true arm's link lengths (``PLANT``), from the arm FMU's parameters
+    ``arm.l1``, ``arm.l2`` unless the scenario's [plant] table says otherwise. The
+    nominal model's lengths are ``length_factor`` times them (eq. 33); its masses and
+    centres of mass are the paper's (models.arm.ArmParameters). Made without a plant
+    (the controller FMU, which knows no arm), the true arm is the paper's.
+    """
+
+    PLANT = {"link_lengths": PlantNeed("the true arm's link lengths l1, l2 (eq. 47)", 2, "m",
+                                       ("arm.l1", "arm.l2"))}
 
     #: parameter -> declared type and default (controllers/params.py); subclasses extend it
     PARAMETERS = {
@@ -59,8 +75,8 @@ class PaperLaw(DiscreteController):
                                minimum=0, strict=True, allow_inf=True),
     }
 
-    def __init__(self, dt: float, **params):
-        super().__init__(dt)
+    def __init__(self, dt: float, plant: dict | None = None, **params):
+        super().__init__(dt, plant)
         self.params = p = check_parameters(self.name, self.PARAMETERS, params)
         for key in sorted(k for k in p if k.startswith("eps_")):
             if p[key] == 0.0 and p["robust_form"] != "discontinuous":
@@ -68,9 +84,10 @@ class PaperLaw(DiscreteController):
                                  f"robust_form = {p['robust_form']!r} divides by zero at "
                                  f"s = 0: use {key} > 0 or robust_form = 'discontinuous'")
         cx, cy = p["path_centre"]
+        l1, l2 = self.true_lengths()
         self.nominal = NominalModel(
             length_factor=float(p["length_factor"]), motor_factor=float(p["motor_factor"]),
-            dynamics=p["dynamics"], elbow=p["elbow"],
+            dynamics=p["dynamics"], elbow=p["elbow"], arm=ArmParameters().replace(l1=l1, l2=l2),
             path=Circle(cx, cy, float(p["path_radius"]), float(p["path_period"])))
         self.form, self.nu = p["robust_form"], float(p["nu"])
         self.limit = float(p["command_limit"])
@@ -92,11 +109,61 @@ class PaperLaw(DiscreteController):
                 return row
         return flat_reference(self.nominal, t)
 
+    def true_lengths(self) -> tuple[float, float]:
+        """(l1, l2) [m] of the true arm: the plant's, else the paper's."""
+        if "link_lengths" in self.plant:
+            l1, l2 = self.plant["link_lengths"]
+            return float(l1), float(l2)
+        return ArmParameters.l1, ArmParameters.l2
+
     def describe(self) -> dict:
         """Parameters for a run's metadata, strict-JSON ready: a non-finite float (the
-        default command_limit = inf) is written as the text parse_parameter reads back."""
+        default command_limit = inf) is written as the text parse_parameter reads back;
+        the true and the nominal link lengths the law runs with."""
         return {"name": self.name, "dt": self.dt,
-                **{k: _json_ready(v) for k, v in self.params.items()}}
+                **{k: _json_ready(v) for k, v in self.params.items()},
+                "true_link_lengths_m": list(self.true_lengths()),
+                "nominal_link_lengths_m": [self.nominal.l1_hat, self.nominal.l2_hat]}
+
+    def start_values(self) -> dict[str, float]:
+        """q1_start, q2_start, qd1_start, qd2_start: the arm on the path (NOTES.md)."""
+        q, qd = self.initial_state(self.true_lengths())
+        return {"q1_start": q[0], "q2_start": q[1], "qd1_start": qd[0], "qd2_start": qd[1]}
+
+    def check_plant(self, t0: float, starts: bool = True) -> None:
+        """The path within the true arm's reach (the annulus |l1 - l2| <= |X| <= l1 + l2 of
+        eq. 47), its start within the nominal model's, and (`starts`) an initial state."""
+        path = self.nominal.path
+        l1, l2 = self.true_lengths()
+        d = math.hypot(path.cx, path.cy)
+        far, near = d + path.radius, abs(d - path.radius)
+        if far > l1 + l2 or near < abs(l1 - l2):
+            bound = (f"reaches {far:.6g} m from the base, beyond l1 + l2 = {l1 + l2:.6g} m"
+                     if far > l1 + l2 else
+                     f"comes within {near:.6g} m of the base, inside |l1 - l2| = "
+                     f"{abs(l1 - l2):.6g} m")
+            raise ValueError(
+                f"its path (centre ({path.cx:g}, {path.cy:g}) m, radius {path.radius:g} m) "
+                f"{bound}: the arm (l1 = {l1:g} m, l2 = {l2:g} m) cannot follow it (see "
+                "controller.path_centre, path_radius and the arm's l1, l2)")
+        try:
+            self.nominal.reference(t0)
+        except WorkspaceError as err:
+            raise ValueError(
+                "the path's start is out of the reach of the controller's own model of the "
+                f"arm: {err} (see controller.length_factor, path_centre, path_radius)"
+                ) from None
+        if not starts:
+            return
+        try:
+            self.initial_state((l1, l2))
+        except WorkspaceError as err:
+            raise ValueError(
+                f"its initial state is out of the arm's reach: {err} (see "
+                "controller.path_centre, path_radius, length_factor and the arm's "
+                "l1, l2)") from None
+        except (ValueError, ArithmeticError) as err:
+            raise ValueError(f"no initial state: {err}") from None
 
     def _saturate(self, u):
         """Commands clipped to +-command_limit (a drive's limit, NOTES.md); off by default."""

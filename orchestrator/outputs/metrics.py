@@ -157,39 +157,22 @@ def compute_metrics(result) -> dict:
         return _compute_metrics(result)
 
 
-#: robocosim's controller FMU, as its model description names it (fmus/controller_fmu.py)
-CONTROLLER_FMU = ("Controller", "The paper's discrete-time control laws")
-
-
-def is_controller_fmu(md) -> bool:
-    """The fmpy model description `md` is robocosim's controller FMU's."""
-    return (md.modelName, (md.description or "")[:len(CONTROLLER_FMU[1])]) == CONTROLLER_FMU
-
-
 def controller_fmu_columns(result) -> tuple[str, list[str]] | None:
-    """(instance, the recorded system outputs it feeds) of robocosim's controller FMU in
-    the run, or None (a Python controller, or no such FMU)."""
-    from fmpy import read_model_description
-
+    """(instance, the recorded system outputs it feeds) of the component the scenario
+    declares a sampled controller ([controller_fmu] instance), or None."""
     from ..system.ssd import read_system
 
     sc = result.scenario
-    components = getattr(result, "components", None) or {}
-    for name, path in components.items():
-        try:
-            md = read_model_description(str(path), validate=False)
-        except Exception:  # an unpacked .ssp's FMU is gone with its folder: not known
-            continue
-        if not is_controller_fmu(md):
-            continue
-        try:
-            system = read_system(sc.system)
-        except Exception:
-            return None
-        fed = [c.end.connector for c in system.connections
-               if c.start.element == name and c.end.element is None]
-        return name, fed
-    return None
+    name = (getattr(sc, "controller_fmu", None) or {}).get("instance")
+    if name is None or name not in (getattr(result, "components", None) or {}):
+        return None
+    try:
+        system = read_system(sc.system)
+    except Exception:  # an unpacked .ssp's folder is gone: not known
+        return None
+    fed = [c.end.connector for c in system.connections
+           if c.start.element == name and c.end.element is None]
+    return name, fed
 
 
 def _aligned(blocks, lagged: list[str]):

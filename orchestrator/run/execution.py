@@ -19,8 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from robocosim.controllers import make_controller
-from robocosim.models.kinematics import WorkspaceError
+from robocosim.controllers import controller_class, make_controller
 
 from ..common.errors import RobocosimError, ScenarioError, SimulationError
 from ..core.algorithm import StepFailure, read_outputs
@@ -31,6 +30,7 @@ from ..core.observers import Observer
 from ..core.slave import Fmi2Slave, open_slave
 from ..system.scenario import Scenario
 from ..system.ssd import read_system
+from .plant import resolve_plant
 
 log = logging.getLogger("robocosim")
 
@@ -78,7 +78,7 @@ class Execution:
         self.slaves: dict[str, Fmi2Slave] = {}
         self.controller = None
         self.initial_state = {}
-        self.link_lengths = tuple(scenario.link_lengths)  # the arm's, once it is loaded
+        self.plant, self.plant_sources = {}, {}  # the controller's PLANT quantities (plant.py)
 
     # -- set-up ------------------------------------------------------------------
     def _instantiate(self):
@@ -129,8 +129,13 @@ class Execution:
         if sc.controller:
             period = sc.step_size * sc.controller_decimation()
             try:
+                needs = controller_class(sc.controller, sc.base_dir).PLANT
+                self.plant, self.plant_sources = resolve_plant(
+                    needs, sc, self.fit, self.bus, f"controller '{sc.controller}'")
+                self._check_stated_lengths()
                 self.controller = make_controller(sc.controller, period,
-                                                  sc.controller_parameters)
+                                                  sc.controller_parameters, self.plant,
+                                                  sc.base_dir)
             except ValueError as err:
                 raise ScenarioError(f"{sc.path or 'scenario'}: controller: {err}") from None
             self.read_measurements = self.bus.measurement_reader(self.controller.inputs)
@@ -144,9 +149,7 @@ class Execution:
         sc = self.scenario
         values = dict(self.fit.binding_values)
         if self.controller is not None and sc.initial_from_controller:
-            q, qd = self.controller.initial_state(self.link_lengths)
-            self.initial_state = {"q1_start": q[0], "q2_start": q[1],
-                                  "qd1_start": qd[0], "qd2_start": qd[1]}
+            self.initial_state = dict(self.controller.start_values())
             missing = [k for k in self.initial_state if k not in self.bus.parameter_targets]
             if missing:
                 raise ScenarioError(
@@ -226,7 +229,7 @@ class Execution:
 
     def _set_up(self, n_steps):
         self._instantiate()
-        self._check_initial_state()
+        self.check_plant()
         self._initialize()
         for obs in self.observers:
             obs.simulation_initialized(self, n_steps)
@@ -239,56 +242,20 @@ class Execution:
                 return recorders[0]
         return None
 
-    def _arm_link_lengths(self):
-        """(instance, (l1, l2), how known) of the arm the run steps: the component with
-        Real parameters l1 and l2, at the values this run sets (start values, SSD
-        bindings) or else its model description's start; None if no component has both."""
-        fit = self.fit
-        values = {**fit.binding_values, **fit.start_values}
-        for inst, slave in self.slaves.items():
-            declared = {v.name: v for v in slave.model_description.modelVariables
-                        if v.name in ("l1", "l2") and v.causality == "parameter"
-                        and v.type in ("Real", "Float64")}
-            if len(declared) < 2:
-                continue
-            lengths, how = [], []
-            for name in ("l1", "l2"):
-                key = f"{inst}.{name}"
-                via = [c for c, targets in self.bus.parameter_targets.items()
-                       if any(i == inst and v == name for i, v, _, _ in targets)]
-                if key in values:
-                    lengths.append(float(values[key]))
-                    how.append(f"{key} = {values[key]:g} as set")
-                elif via and via[0] in values:
-                    f, o = next((f, o) for i, v, f, o in self.bus.parameter_targets[via[0]]
-                                if i == inst and v == name)
-                    lengths.append(values[via[0]] * f + o)
-                    how.append(f"{key} = {lengths[-1]:g} from {via[0]}")
-                else:
-                    lengths.append(float(declared[name].start))
-                    how.append(f"{key} = {lengths[-1]:g} ({slave.path.name}'s default)")
-            return inst, (lengths[0], lengths[1]), ", ".join(how)
-        return None
-
-    def _resolve_link_lengths(self):
-        """The true link lengths the controller's initial state is computed for: the arm's
-        own (an `arm.l1` set in the scenario or on the command line is honoured); a
-        [initial_state] link_lengths that contradicts them is refused by name."""
+    def _check_stated_lengths(self):
+        """[initial_state] link_lengths that contradict the arm the run steps are refused:
+        the initial state would be put on the path for another arm."""
         sc = self.scenario
-        self.link_lengths = tuple(sc.link_lengths)
-        arm = self._arm_link_lengths()
-        if arm is None:
-            return
-        inst, lengths, how = arm
-        if not all(math.isfinite(v) and v > 0 for v in lengths):
-            return  # the FMU refuses that value itself, in its own words, when initialised
-        if sc.link_lengths_given and tuple(sc.link_lengths) != lengths:
+        lengths = self.plant.get("link_lengths")
+        how = self.plant_sources.get("link_lengths", "")
+        stated_only = how.startswith("[initial_state]")  # no arm: the stated lengths used
+        if (sc.link_lengths_given and lengths is not None and not stated_only
+                and tuple(sc.link_lengths) != lengths):
             raise ScenarioError(
                 f"{sc.path or 'scenario'}: [initial_state] link_lengths = "
                 f"{list(sc.link_lengths)} but the arm runs with {how}: the initial state "
                 "would be put on the path for another arm; make them agree (or leave "
                 "link_lengths out: the arm's are used)")
-        self.link_lengths = lengths
 
     def _parameter_value(self, inst, name):
         """The value this run gives parameter `inst.name` (a start value, else an SSD
@@ -300,89 +267,72 @@ class Execution:
         md = self.slaves[inst].model_description
         return next((v.start for v in md.modelVariables if v.name == name), None)
 
-    def _controller_fmu_path(self):
-        """(instance, circle) of robocosim's controller FMU's path (its parameters
-        path_centre_1, path_centre_2, path_radius, as this run sets them), or None."""
-        from types import SimpleNamespace
-
-        from ..outputs.metrics import is_controller_fmu
-
-        for inst, slave in self.slaves.items():
-            if is_controller_fmu(slave.model_description):
-                cx, cy, r = (float(self._parameter_value(inst, n))
-                             for n in ("path_centre_1", "path_centre_2", "path_radius"))
-                return inst, SimpleNamespace(cx=cx, cy=cy, radius=r)
-        return None
-
-    def _check_fmu_period(self, inst):
-        """robocosim's controller FMU samples at t0 + n period and fails a step that passes
-        one: a step that does not divide its period is refused before the run."""
-        period = self._parameter_value(inst, "period")
+    def _check_fmu_period(self, inst, name):
+        """A controller FMU that samples at t0 + n period fails a step that passes one: a
+        step that does not divide its period (its parameter `name`) is refused."""
+        period = self._parameter_value(inst, name)
         if period is None:
-            return
+            raise ScenarioError(f"{self.scenario.path or 'scenario'}: [controller_fmu] period "
+                                f"= {name!r}: component '{inst}' has no such parameter")
         period, h = float(period), self.scenario.step_size
         n = period / h
         if round(n) < 1 or abs(n - round(n)) > 1e-9 * max(1.0, n):
             raise ScenarioError(
                 f"{self.scenario.path or 'scenario'}: step {h:g} s: the controller FMU "
-                f"'{inst}' samples every {period:g} s (its parameter {inst}.period), which is "
+                f"'{inst}' samples every {period:g} s (its parameter {inst}.{name}), which is "
                 f"no whole number of steps: the run would stop at the first sample it "
-                f"passes; take a step that divides it, or --set {inst}.period=P")
+                f"passes; take a step that divides it, or --set {inst}.{name}=P")
 
-    def _check_path_in_reach(self, where, path=None):
-        """A task-space path the true arm cannot reach everywhere is refused: its circle
-        must lie in the annulus |l1 - l2| <= |X| <= l1 + l2 (eq. 47)."""
-        if path is None:
-            path = getattr(getattr(self.controller, "nominal", None), "path", None)
-        if not all(hasattr(path, a) for a in ("cx", "cy", "radius")):
-            return
-        l1, l2 = self.link_lengths
-        d = math.hypot(path.cx, path.cy)
-        far, near = d + path.radius, abs(d - path.radius)
-        if far > l1 + l2 or near < abs(l1 - l2):
-            bound = (f"reaches {far:.6g} m from the base, beyond l1 + l2 = {l1 + l2:.6g} m"
-                     if far > l1 + l2 else
-                     f"comes within {near:.6g} m of the base, inside |l1 - l2| = "
-                     f"{abs(l1 - l2):.6g} m")
-            raise ScenarioError(
-                f"{where}: its path (centre ({path.cx:g}, {path.cy:g}) m, radius "
-                f"{path.radius:g} m) {bound}: the arm (l1 = {l1:g} m, l2 = {l2:g} m) cannot "
-                "follow it (see controller.path_centre, path_radius and the arm's l1, l2)")
+    def _fmu_law(self, inst, law):
+        """The built-in law `law` made with controller FMU `inst`'s parameters (a
+        parameter NAME, or a pair NAME_1, NAME_2, as this run sets them): its checks."""
+        cls = controller_class(law, self.scenario.base_dir)
+        names = {v.name for v in self.slaves[inst].model_description.modelVariables
+                 if v.causality == "parameter"}
+        params = {}
+        for name, spec in cls.PARAMETERS.items():
+            kind = type(spec).__name__
+            if kind == "Float" and name in names:
+                params[name] = float(self._parameter_value(inst, name))
+            elif kind == "Pair" and {f"{name}_1", f"{name}_2"} <= names:
+                params[name] = tuple(float(self._parameter_value(inst, f"{name}_{i}"))
+                                     for i in (1, 2))
+        plant, _ = resolve_plant(cls.PLANT, self.scenario, self.fit, self.bus,
+                                 f"controller FMU '{inst}'")
+        return make_controller(law, self.scenario.step_size, params, plant,
+                               self.scenario.base_dir)
 
-    def _check_initial_state(self):
-        """The controller's initial state (and its reference at t0), or one line saying why
-        there is none: a path out of the arm's reach, a setting the controller refuses."""
-        sc, c = self.scenario, self.controller
-        self._resolve_link_lengths()
-        if c is None:  # a controller FMU's path, checked against the same arm
-            found = self._controller_fmu_path()
-            if found is not None:
-                self._check_path_in_reach(f"{sc.path or 'scenario'}: controller FMU "
-                                          f"'{found[0]}'", found[1])
-                self._check_fmu_period(found[0])
-            return
-        where = f"{sc.path or 'scenario'}: controller '{c.name}'"
-        self._check_path_in_reach(where)
-        nominal = getattr(c, "nominal", None)
-        if hasattr(nominal, "reference"):  # its own model of the arm, at the first sample
+    def _check_controller_fmu(self):
+        """The scenario's [controller_fmu]: the component exists; a step that divides its
+        period; the plant checks of the law it names, with the FMU's own parameters."""
+        sc, role = self.scenario, self.scenario.controller_fmu
+        inst = role["instance"]
+        if inst not in self.slaves:
+            raise ScenarioError(f"{sc.path or 'scenario'}: [controller_fmu] instance = "
+                                f"{inst!r}: the system has no such component (it has: "
+                                f"{', '.join(self.slaves)})")
+        if "period" in role:
+            self._check_fmu_period(inst, role["period"])
+        if "checks" in role:
             try:
-                nominal.reference(sc.start_time)
-            except WorkspaceError as err:
-                raise ScenarioError(
-                    f"{where}: the path's start is out of the reach of the controller's own "
-                    f"model of the arm: {err} (see controller.length_factor, path_centre, "
-                    "path_radius)") from None
-        if not sc.initial_from_controller:
+                self._fmu_law(inst, role["checks"]).check_plant(sc.start_time, starts=False)
+            except ValueError as err:
+                raise ScenarioError(f"{sc.path or 'scenario'}: controller FMU '{inst}': "
+                                    f"{err}") from None
+
+    def check_plant(self):
+        """The controller's checks of the plant it is to control (a path out of the arm's
+        reach, a setting it refuses), and a declared controller FMU's, in one line each."""
+        sc, c = self.scenario, self.controller
+        if sc.controller_fmu:
+            self._check_controller_fmu()
+        if c is None:
             return
         try:
-            c.initial_state(self.link_lengths)
-        except WorkspaceError as err:
-            raise ScenarioError(
-                f"{where}: its initial state is out of the arm's reach: {err} (see "
-                "controller.path_centre, path_radius, length_factor and "
-                "initial_state.link_lengths)") from None
-        except (ValueError, ArithmeticError) as err:
-            raise ScenarioError(f"{where}: no initial state: {err}") from None
+            c.check_plant(sc.start_time, starts=sc.initial_from_controller)
+        except ValueError as err:
+            raise ScenarioError(f"{sc.path or 'scenario'}: controller '{c.name}': {err}"
+                                ) from None
 
     def _hold_buffers(self):
         """The held commands and signals as ctypes arrays (cheap to fill from the tuples a

@@ -345,44 +345,42 @@ def check_specs_start(specs, scenario) -> None:
                     execution = Execution(sc, [], fit=fit)
                     try:
                         execution._instantiate()
-                        execution._check_initial_state()
+                        execution.check_plant()
                     finally:
                         execution._free()
                     started.add(setup)
-                fmu_periods[fitted] = _controller_fmu_periods(fit)
+                fmu_periods[fitted] = _controller_fmu_periods(fit, sc)
         except ScenarioError as err:
             raise ScenarioError(f"{what}: {err}") from None
-        for name, period in fmu_periods[fitted].items():
-            _check_fmu_period(name, period, spec["step_size"])
+        for name, (period, param) in fmu_periods[fitted].items():
+            _check_fmu_period(name, period, spec["step_size"], param)
 
 
-def _controller_fmu_periods(fit) -> dict[str, float]:
-    """instance -> `period` [s] of every robocosim controller FMU of a fitted system: the
-    run's start value, else the SSD's binding, else the FMU's own start."""
-    from ..outputs.metrics import is_controller_fmu
-
-    periods = {}
-    for name, md in fit.model_descriptions.items():
-        if not is_controller_fmu(md):
-            continue
-        key = f"{name}.period"
-        given = fit.start_values.get(key, fit.binding_values.get(key))
-        if given is None:
-            given = next((v.start for v in md.modelVariables if v.name == "period"), None)
-        if given is not None:
-            periods[name] = float(given)
-    return periods
+def _controller_fmu_periods(fit, scenario) -> dict[str, tuple[float, str]]:
+    """instance -> sample period [s] of the controller FMU the scenario declares
+    ([controller_fmu] instance and period): the run's start value, else the SSD's
+    binding, else the FMU's own start."""
+    role = getattr(scenario, "controller_fmu", None) or {}
+    name, param = role.get("instance"), role.get("period")
+    md = fit.model_descriptions.get(name)
+    if md is None or param is None:
+        return {}
+    key = f"{name}.{param}"
+    given = fit.start_values.get(key, fit.binding_values.get(key))
+    if given is None:
+        given = next((v.start for v in md.modelVariables if v.name == param), None)
+    return {name: (float(given), param)} if given is not None else {}
 
 
-def _check_fmu_period(name: str, period: float, h: float) -> None:
+def _check_fmu_period(name: str, period: float, h: float, param: str = "period") -> None:
     """The controller FMU samples at t0 + n period and fails a step that passes one: a step
     must divide its period into a whole number of steps."""
     if not period_fits(h, period):
         raise ScenarioError(
             f"--step-sizes {h:g}: the controller FMU '{name}' samples every {period:g} s (its "
-            f"parameter {name}.period), which is no whole number of {h:g} s steps: every run "
+            f"parameter {name}.{param}), which is no whole number of {h:g} s steps: every run "
             f"at that step would stop at the first sample it passes; take steps that divide "
-            f"{period:g} s, or set the period: --param {name}.period=P (a whole multiple of "
+            f"{period:g} s, or set the period: --param {name}.{param}=P (a whole multiple of "
             "every step)")
 
 

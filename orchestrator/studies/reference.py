@@ -253,7 +253,7 @@ def cosim_plant(sc: Scenario) -> Scenario:
     ex = Execution(sc, (), logging_on=False, stepper="python")
     try:
         ex._instantiate()
-        ex._check_initial_state()
+        ex.check_plant()
         values = ex._start_values()
     finally:
         ex._free()

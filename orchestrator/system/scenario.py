@@ -34,6 +34,14 @@ parameters = { beta = 100.0 }
 from_controller = true
 link_lengths = [0.75, 0.75]           # true lengths, for the task-space laws
 
+[plant]                               # where the controller's plant quantities come from
+link_lengths = ["arm.l1", "arm.l2"]   # FMU parameters, system parameter connectors or numbers
+
+[controller_fmu]                      # a component that is a sampled controller (its role)
+instance = "controller"               # its outputs are held samples (metrics align them)
+period = "period"                     # its parameter holding the sample period [s]
+checks = "task_space"                 # this law's plant checks, with the FMU's parameters
+
 [start_values]                        # FMU variables or system parameters
 "arm.disturbance_scale" = 1.0
 
@@ -78,7 +86,7 @@ COUPLINGS = ("zoh", "extrapolate", "input-derivatives")
 SCHEMA = {
     "": {"name": str, "description": str, "system": str, "simulation": dict,
          "controller": dict, "initial_state": dict, "start_values": dict, "output": dict,
-         "replace": dict, "ports": dict},
+         "replace": dict, "ports": dict, "plant": dict, "controller_fmu": dict},
     "simulation": {"start_time": (int, float), "stop_time": (int, float),
                    "step_size": (int, float), "algorithm": str, "order": list,
                    "coupling": str, "step_rejection": bool,
@@ -90,6 +98,7 @@ SCHEMA = {
                    "implicit_first_guess": str},
     "controller": {"name": str, "period": (int, float), "parameters": dict, "replaces": str},
     "initial_state": {"from_controller": bool, "link_lengths": list},
+    "controller_fmu": {"instance": str, "period": str, "checks": str},
     "output": {"variables": list, "record_every": int},
 }
 
@@ -114,6 +123,10 @@ class Scenario:
     link_lengths: tuple[float, float] = (0.75, 0.75)
     #: link_lengths given in the scenario ([initial_state]); else the arm's own are used
     link_lengths_given: bool = False
+    #: [plant]: PLANT quantity -> its sources (names or numbers), run/plant.py resolves them
+    plant: dict = field(default_factory=dict)
+    #: [controller_fmu]: the component that is a sampled controller, and how to check it
+    controller_fmu: dict = field(default_factory=dict)
     start_values: dict = field(default_factory=dict)
     output_variables: list[str] = field(default_factory=list)
     record_every: int = 1
@@ -127,6 +140,11 @@ class Scenario:
     implicit: dict = field(default_factory=dict)  # the implicit_* keys given (implicit.py)
     #: "start_values.KEY" -> ", line N" in the scenario file, for messages
     lines: dict = field(default_factory=dict)
+
+    @property
+    def base_dir(self) -> Path | None:
+        """The folder a scenario's relative names (a controller's file.py) start from."""
+        return self.path.parent if self.path is not None else None
 
     def copy(self, **changes) -> Scenario:
         new = copy.deepcopy(self)
@@ -221,7 +239,7 @@ class Scenario:
             if key.startswith("controller.") and self.controller is not None:
                 param = key.split(".", 1)[1]
                 self.controller_parameters[param] = controller_value(self.controller, param,
-                                                                     text)
+                                                                     text, self.base_dir)
             else:
                 self.start_values[key] = CommandLineValue(text)
 
@@ -301,7 +319,7 @@ def parse_value(text: str):
         return text
 
 
-def controller_value(controller: str | None, param: str, text: str):
+def controller_value(controller: str | None, param: str, text: str, base_dir=None):
     """A ``--set controller.PARAM=TEXT`` value, parsed against the parameter's declared
     type when the controller declares it (robocosim.controllers.parse_parameter)."""
     try:
@@ -311,7 +329,7 @@ def controller_value(controller: str | None, param: str, text: str):
     if controller is None:
         raise ScenarioError(f"--set controller.{param}={text}: the scenario has no controller")
     try:
-        return parse_parameter(controller, param, text)
+        return parse_parameter(controller, param, text, base_dir)
     except ValueError as err:
         raise ScenarioError(f"--set controller.{param}={text}: {err}") from None
 
@@ -357,7 +375,7 @@ def load_scenario(path) -> Scenario:
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: malformed TOML: {err}") from None
     _check_section(path, text, "", data)
-    for section in ("simulation", "controller", "initial_state", "output"):
+    for section in ("simulation", "controller", "initial_state", "output", "controller_fmu"):
         _check_section(path, text, section, data.get(section, {}))
     if "system" not in data:
         raise ScenarioError(f"{path}: missing key 'system' (the .ssd/.ssp of the plant)")
@@ -402,6 +420,11 @@ def load_scenario(path) -> Scenario:
                                     and 0 < v < 1e3 for v in lengths):
         raise ScenarioError(f"{path}{_line_of(text, 'link_lengths')}: link_lengths must be two "
                             f"numbers between 0 and 1000 [m], got {lengths!r}")
+    plant = _plant_table(path, text, data.get("plant", {}))
+    role = data.get("controller_fmu", {})
+    if role and "instance" not in role:
+        raise ScenarioError(f"{path}{_line_of(text, 'controller_fmu')}: [controller_fmu] needs "
+                            "an instance (the component that is the controller)")
     implicit_keys = [k for k in sim if k.startswith("implicit_")]
     if implicit_keys and sim.get("algorithm", "jacobi") != "implicit":
         raise ScenarioError(f"{path}{_line_of(text, implicit_keys[0])}: {implicit_keys[0]} is "
@@ -432,6 +455,8 @@ def load_scenario(path) -> Scenario:
         initial_from_controller=init.get("from_controller", True),
         link_lengths=(float(lengths[0]), float(lengths[1])),
         link_lengths_given="link_lengths" in init,
+        plant=plant,
+        controller_fmu=dict(role),
         start_values=dict(data.get("start_values", {})),
         output_variables=list(out.get("variables", [])),
         record_every=int(out.get("record_every", 1)),
@@ -448,6 +473,22 @@ def load_scenario(path) -> Scenario:
     if scenario.stop_time is not None and scenario.step_size is not None:
         scenario.check()  # else the command line may still give them: checked then
     return scenario
+
+
+def _plant_table(path, text, table: dict) -> dict:
+    """[plant]: each quantity a list of sources, each a name (an FMU parameter
+    ``instance.variable`` or a system parameter connector) or a finite number."""
+    out = {}
+    for key, value in table.items():
+        items = value if isinstance(value, list) else [value]
+        if not items or not all((isinstance(v, str) and v.strip()) or (
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v))
+                for v in items):
+            raise ScenarioError(f"{path}{_line_of(text, key)}: [plant] {key} = {value!r} must "
+                                "be names (instance.variable or a system parameter connector) "
+                                "or finite numbers, or a list of them")
+        out[key] = list(items)
+    return out
 
 
 def _default_experiment(system: Path) -> dict:
