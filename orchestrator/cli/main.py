@@ -98,10 +98,10 @@ def _load(path: Path):
     return load_scenario(p)
 
 
-def _run(args) -> int:
-    import signal
-    import threading
-
+def prepare_scenario(args):
+    """The scenario a run takes from its options (``robocosim run`` and ``robocosim.run``
+    alike): times, step, algorithm, controller period, --set, record_every applied and
+    checked, every mistake refused by name before anything is loaded or written."""
     scenario = _load(args.scenario)
     original_step = scenario.step_size
     _check_typed_times(args, scenario)
@@ -139,6 +139,14 @@ def _run(args) -> int:
         from ..studies.reference import check_reference
 
         check_reference(scenario)
+    return scenario
+
+
+def _run(args) -> int:
+    import signal
+    import threading
+
+    scenario = prepare_scenario(args)
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate_as_exit) if main_thread else None
     try:
@@ -725,6 +733,9 @@ def make_parser() -> argparse.ArgumentParser:
     from ..studies.robustness_cli import add_parser as add_robustness
     add_robustness(sub, common)
     add_report(sub, common)
+    from .plot import add_parser as add_plot  # issue 21: a plot without plotly
+
+    add_plot(sub, common)
 
     rp = sub.add_parser("reproduce", parents=[common],
                         help="run every case of the paper's Section 5",

@@ -116,3 +116,31 @@ def plot_run(r: np.ndarray, out: Path, title: str = "") -> list[Path]:
         files.append(plot_signals(r, out / "torques.png", ("tau1", "tau2"), "torque [N m]",
                                   "Joint torques", title))
     return files
+
+
+def plot_columns(r: np.ndarray, names=None, path=None, ax=None, title: str = ""):
+    """Named columns of a results array against time: into ``path`` (a PNG), or onto
+    ``ax`` (a matplotlib Axes) or a new figure, which is returned. ``names`` default to
+    every column but time; a name not in the results is refused naming the columns.
+    (fmpy.util.plot_result needs plotly, which robocosim does not install.)"""
+    from ..common.errors import RobocosimError
+
+    columns = [n for n in r.dtype.names if n != "time"]
+    names = list(columns if names is None else [names] if isinstance(names, str) else names)
+    missing = [n for n in names if n not in r.dtype.names]
+    if missing or not names:
+        raise RobocosimError(f"no column {', '.join(repr(n) for n in missing)} in the "
+                             f"results (columns: {', '.join(columns)})" if missing else
+                             "no signal to plot: the results hold time alone")
+    if ax is None:
+        fig, ax = _plt().subplots(figsize=(7, 4))
+    else:
+        fig = ax.figure
+    for n in names:
+        ax.plot(r["time"], r[n], label=n)
+    ax.set(xlabel="time [s]")
+    ax.legend()
+    ax.grid(True, alpha=0.3)
+    if path is not None:
+        return _save(fig, Path(path), title)
+    return fig
