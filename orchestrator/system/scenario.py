@@ -15,7 +15,7 @@ step_rejection = false                # undo and halve a failing step (needs FMU
 rejection_max_change = 10.0           # also reject when an output jumps by 10 x (1 + |y|)
 # order = ["controller", ["motor", "arm"]]   # a list: a stage stepped together (Jacobi)
 power_bonds = [["motor.tau1", "arm.qd1"]]  # effort and flow outputs: energy residual
-ecco_abs_tolerance = 1e-6             # ecco_* keys: algorithm "ecco" (orchestrator/energy.py)
+ecco_abs_tolerance = 1e-6             # ecco_*: algorithm "ecco" (orchestrator/core/energy.py)
 # with algorithm = "implicit" only (the defaults shown):
 # implicit_tolerance = 1e-6           # max relative change of the coupled signals
 # implicit_max_iterations = 20        # iterations of a step at most
@@ -30,7 +30,7 @@ period = 1e-4                         # [s], a whole multiple of step_size
 parameters = { beta = 100.0 }
 # replaces = "controller"             # stand in for the SSD's controller FMU (closed loop)
 
-[initial_state]                       # zero initial tracking error (NOTES.md)
+[initial_state]                       # zero initial tracking error (docs/physics.md)
 from_controller = true
 link_lengths = [0.75, 0.75]           # true lengths, for the task-space laws
 
@@ -91,6 +91,59 @@ SCHEMA = {
     "controller": {"name": str, "period": (int, float), "parameters": dict, "replaces": str},
     "initial_state": {"from_controller": bool, "link_lengths": list},
     "output": {"variables": list, "record_every": int},
+}
+
+#: section.key -> what it sets, and its default in words where the default is not a value
+#: of :class:`Scenario` (docs/scenario-format.md is made from these, SCHEMA and the
+#: defaults: ``bash dev/scenario-format``; tests/test_docs.py checks that it is)
+KEY_DOCS = {
+    "name": ("the run's name: the output folder `out/<name>`", "the file's stem"),
+    "description": ("free text, shown in reports", None),
+    "system": ("the plant: an SSP .ssd, .ssp or folder, relative to this file", "required"),
+    "simulation": ("times, step, algorithm and coupling", None),
+    "controller": ("the Python controller and its parameters; none: open loop", None),
+    "initial_state": ("the plant's initial state", None),
+    "start_values": ("FMU variables (instance.variable) or system parameters -> value",
+                     None),
+    "output": ("what is recorded", None),
+    "replace": ("instance -> FMU file (relative to this file): a vendor's FMU swapped in",
+                None),
+    "ports": ("instance.connector -> the new FMU's variable, or a table (below)", None),
+    "simulation.start_time": ("start time [s]", "the SSD's DefaultExperiment startTime, "
+                                                "else 0"),
+    "simulation.stop_time": ("stop time [s]", "the SSD's DefaultExperiment stopTime; "
+                                              "with neither, the run is refused"),
+    "simulation.step_size": ("communication step [s]", "the SSD's OSP baseStepSize; with "
+                                                       "neither, the run is refused"),
+    "simulation.algorithm": ("the master algorithm", None),
+    "simulation.order": ("Gauss-Seidel order of instances; a list in it is a stage stepped "
+                         "together", "the SSD's component order"),
+    "simulation.coupling": ("how inputs are held over a step (jacobi only)", None),
+    "simulation.step_rejection": ("undo and halve a failing step (needs FMU state)", None),
+    "simulation.rejection_max_change": ("also reject a step when an output jumps by this "
+                                        "times (1 + |y|)", None),
+    "simulation.power_bonds": ("`[[\"X.effort\", \"Y.flow\"], ...]`: the energy residual "
+                               "of each exchange (ecco needs them)", None),
+    "simulation.implicit_tolerance": ("max relative change of the coupled signals", None),
+    "simulation.implicit_max_iterations": ("iterations of a step at most", None),
+    "simulation.implicit_inner": ("how the FMUs step inside an iteration", None),
+    "simulation.implicit_hold": ("what is held over the step (end: backward-Euler-like; "
+                                 "mean: trapezoidal)", None),
+    "simulation.implicit_nonconvergence": ("a step still apart after max iterations: stop "
+                                           "the run, or accept it and count it", None),
+    "simulation.implicit_first_guess": ("the first guess of the end-of-step values", None),
+    "controller.name": ("the control law (the table below)", "none: open loop"),
+    "controller.period": ("sample period [s], a whole multiple of step_size",
+                          "the step: it samples every step"),
+    "controller.parameters": ("the law's parameters (the tables below)", None),
+    "controller.replaces": ("the SSD's controller FMU this Python controller stands in for",
+                            None),
+    "initial_state.from_controller": ("start the plant at the controller's desired state "
+                                      "(zero initial tracking error)", None),
+    "initial_state.link_lengths": ("the true link lengths [m], for the task-space laws",
+                                   "the arm FMU's own"),
+    "output.variables": ("extra FMU outputs to record (instance.variable)", None),
+    "output.record_every": ("record every n-th communication step", None),
 }
 
 

@@ -1,0 +1,127 @@
+"""The Python API (robocosim.run, sweep, robustness) and `robocosim plot`: the same runs
+and the same one-line mistakes as the command line, and the README's example runs."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import ROOT, SCENARIOS
+
+import robocosim
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common.errors import RobocosimError
+
+SIM2 = SCENARIOS / "sim2_task_space.toml"
+
+
+def readme_python_example() -> str:
+    """The README's Python example: the python block under its "From Python" heading."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## From Python", 1)[1]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_importing_robocosim_loads_neither_the_api_nor_numpy():
+    code = ("import sys, robocosim; "
+            "print(sorted(m for m in ('numpy', 'robocosim.api', 'fmpy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
+    assert callable(robocosim.run) and "run" in dir(robocosim)
+
+
+def test_api_run_gives_the_command_lines_results(tmp_path):
+    r = robocosim.run(SIM2, stop_time=0.1, set={"controller.beta": 100.0})
+    assert main(["run", str(SIM2), "--stop-time", "0.1", "--set", "controller.beta=100",
+                 "--no-plots", "--output-dir", str(tmp_path / "cli")]) == 0
+    from fmpy.util import read_csv
+
+    cli = read_csv(str(tmp_path / "cli" / "results.csv"))
+    assert r.columns == cli.dtype.names
+    for name in r.columns:
+        np.testing.assert_allclose(r[name], cli[name], rtol=1e-15, atol=0, err_msg=name)
+    assert r.verdict == "completed" and r.completed and r.stop_reason == "completed"
+    assert r.metrics["max_task_error_mm"] > 0
+    assert r.provenance["stop_time_s"] == 0.1 and r.provenance["digests"]
+    assert not (tmp_path / "api").exists() and r.output_dir is None
+
+
+def test_api_run_writes_the_run_files_only_when_asked(tmp_path):
+    r = robocosim.run(SIM2, stop_time=0.05, output_dir=tmp_path / "run")
+    assert {p.name for p in (tmp_path / "run").iterdir()} == {"results.csv", "metrics.json",
+                                                              "run.json"}
+    back = r.to_csv(tmp_path / "again.csv")
+    assert back.read_text() == (tmp_path / "run" / "results.csv").read_text()
+
+
+@pytest.mark.parametrize("options, words", [
+    ({"step_size": 0}, "--step-size 0: must be a finite number > 0 [s]"),
+    ({"step_size": "1e-4"}, "step_size='1e-4': must be a number"),
+    ({"stop_time": 0.20005}, "stop time 0.20005 s is not a whole number of 0.0001 s steps"),
+    ({"set": {"arm.nope": 1}}, "arm has no variable 'nope'"),
+    ({"set": {"controller.beta": "x"}}, "parameter beta = 'x'"),
+    ({"set": [("arm.m2", 1)]}, "must be a dict NAME -> value"),
+    ({"algorithm": "foo"}, "algorithm 'foo' is not one of jacobi"),
+    ({"record_every": 0}, "--record-every 0: record every n-th step needs a whole number"),
+])
+def test_api_mistakes_are_the_command_lines_one_line_errors(options, words):
+    with pytest.raises(RobocosimError) as err:
+        robocosim.run(SIM2, **options)
+    assert words in str(err.value) and "\n" not in str(err.value)
+
+
+def test_api_missing_scenario_and_unknown_column_are_named():
+    with pytest.raises(RobocosimError, match="nope.toml: scenario file not found"):
+        robocosim.run("nope.toml")
+    r = robocosim.run(SIM2, stop_time=0.01)
+    with pytest.raises(RobocosimError, match="no column 'xx'"):
+        r["xx"]
+    with pytest.raises(RobocosimError, match="no column 'xx'"):
+        r.plot(["x", "xx"])
+
+
+def test_api_study_options_are_the_commands_and_refused_by_name(tmp_path):
+    with pytest.raises(RobocosimError, match=r"robocosim.sweep\(\): no option 'step_sizs' "
+                                             r"\(options: .*step_sizes"):
+        robocosim.sweep(SIM2, step_sizs=[1e-4], output_dir=tmp_path)
+    with pytest.raises(RobocosimError, match="argument --workers: invalid whole number: 'x'"):
+        robocosim.sweep(SIM2, step_sizes=[1e-4], workers="x", output_dir=tmp_path)
+    with pytest.raises(RobocosimError, match="give output_dir"):
+        robocosim.robustness(SIM2, step_sizes=[1e-4], output_dir=None)
+
+
+def test_api_sweep_returns_its_tables(tmp_path):
+    s = robocosim.sweep(SIM2, step_sizes=[1e-4, 2e-4], stop_time=0.05, workers=1,
+                        no_margin=True, no_bisect=True, output_dir=tmp_path / "sw")
+    runs = s["runs"]
+    assert s.status == 0 and len(runs) == 2 and "max_stable_step" in s.tables
+    assert sorted(runs["step_size"]) == [1e-4, 2e-4]
+    assert np.all(runs["max_task_error_mm"] > 0)
+
+
+def test_plot_command_writes_a_png_and_refuses_an_unknown_signal(tmp_path, capsys):
+    r = robocosim.run(SIM2, stop_time=0.02)
+    csv = r.to_csv(tmp_path / "results.csv")
+    assert main(["plot", str(csv), "x", "x_d"]) == 0
+    png = tmp_path / "results-x-x_d.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["plot", str(csv), "nope"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("robocosim: error: no column 'nope'") and "\n" not in err
+    assert main(["plot", str(tmp_path / "missing.csv")]) == 2
+
+
+def test_readme_python_example_runs(tmp_path, monkeypatch):
+    code = readme_python_example()
+    assert 5 <= len(code.strip().splitlines()) <= 12  # "a ten-line example"
+    (tmp_path / "scenarios").symlink_to(SCENARIOS)  # it names the scenario as a clone has it
+    monkeypatch.chdir(tmp_path)  # and writes its files here
+    names = {"__name__": "__readme__"}
+    exec(compile(code, "README.md", "exec"), names)
+    assert isinstance(names["r"], robocosim.Result) and names["r"].verdict == "completed"
+    written = sorted(p.name for p in tmp_path.iterdir() if p.name != "scenarios")
+    assert written and all((tmp_path / n).stat().st_size > 0 for n in written)
