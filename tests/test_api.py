@@ -10,10 +10,10 @@ import sys
 import numpy as np
 import pytest
 from conftest import ROOT, SCENARIOS
-
-import robocosim
 from robocosim.orchestrator.cli.main import main
 from robocosim.orchestrator.common.errors import RobocosimError
+
+import robocosim
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 
