@@ -7,7 +7,7 @@
     r.plot(["x", "x_d"], path="x.png")
 
 :func:`run` prepares its scenario with ``robocosim run``'s own function
-(``orchestrator.cli.main.prepare_scenario``: the same checks, the same one-line errors,
+(``orchestrator.cli.run.prepare_scenario``: the same checks, the same one-line errors,
 :class:`~robocosim.orchestrator.common.errors.RobocosimError`) and runs it in memory,
 writing files only when ``output_dir`` is given. :func:`sweep` and :func:`robustness` run
 the commands of those names with their options spelled as keywords
@@ -135,7 +135,7 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
     """Run a scenario (.toml) or an SSP system (folder, .ssd, .ssp) and return its
     :class:`Result`. Keywords are ``robocosim run``'s options; ``output_dir`` writes the
     run's files there too (results.csv, metrics.json, run.json, the plots if ``plots``)."""
-    from robocosim.orchestrator.cli.main import _claim_output_dir, prepare_scenario
+    from robocosim.orchestrator.cli.run import _claim_output_dir, prepare_scenario
     from robocosim.orchestrator.core.observers import TimeSeriesRecorder
     from robocosim.orchestrator.outputs.metrics import compute_metrics
     from robocosim.orchestrator.outputs.run_files import run_metadata
@@ -160,7 +160,7 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
         metrics = compute_metrics(result)
         out = None
     else:
-        from robocosim.orchestrator.core.observers import RunFilesWriter
+        from robocosim.orchestrator.outputs.run_files import RunFilesWriter
 
         out, lock = _claim_output_dir(args, sc)
         with lock:
