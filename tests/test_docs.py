@@ -74,3 +74,16 @@ def test_a_broken_link_fails_the_strict_build(tmp_path):
         f.write("\nSee [the speed page](speed.md#no-such-heading).\n")
     done = _build(tmp_path / "mkdocs.yml", tmp_path / "site")
     assert done.returncode != 0 and "no-such-heading" in done.stderr
+
+
+def test_files_the_pages_name_exist():
+    """A page that names `orchestrator/x.py` names a file of this tree (modules move)."""
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    top = "orchestrator|models|fmus|controllers|tests|benchmarks|dev|scenarios|src"
+    named = {(page.name, m.rstrip("/.")) for page in pages
+             for m in re.findall(rf"`((?:{top})/[A-Za-z0-9_./-]+)`",
+                                 page.read_text(encoding="utf-8"))
+             if not m.startswith("fmus/build")}  # built, not in the tree
+    assert len(named) > 10
+    missing = sorted((page, path) for page, path in named if not (ROOT / path).exists())
+    assert not missing, missing
