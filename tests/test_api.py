@@ -125,3 +125,11 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
     assert isinstance(names["r"], robocosim.Result) and names["r"].verdict == "completed"
     written = sorted(p.name for p in tmp_path.iterdir() if p.name != "scenarios")
     assert written and all((tmp_path / n).stat().st_size > 0 for n in written)
+
+
+def test_api_run_that_stops_early_returns_what_it_recorded_and_says_why():
+    r = robocosim.run(SIM2, step_size=2e-3)  # the loop diverges at this step
+    assert r.verdict == "stopped" and not r.completed
+    assert "non-finite" in r.stop_reason
+    assert 1 < len(r["time"]) < 1001 and r.metrics["completed"] is False
+    assert r.provenance["completed"] is False and r.provenance["stop_reason"] == r.stop_reason
