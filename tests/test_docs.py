@@ -87,3 +87,10 @@ def test_files_the_pages_name_exist():
     assert len(named) > 10
     missing = sorted((page, path) for page, path in named if not (ROOT / path).exists())
     assert not missing, missing
+
+
+def test_every_shipped_scenario_is_on_the_scenarios_page():
+    page = (ROOT / "docs" / "scenarios.md").read_text(encoding="utf-8")
+    stems = sorted(p.stem for p in (ROOT / "scenarios").glob("*.toml"))
+    assert len(stems) >= 5
+    assert [s for s in stems if f"| `{s}` |" not in page] == []
