@@ -133,3 +133,17 @@ def test_api_run_that_stops_early_returns_what_it_recorded_and_says_why():
     assert "non-finite" in r.stop_reason
     assert 1 < len(r["time"]) < 1001 and r.metrics["completed"] is False
     assert r.provenance["completed"] is False and r.provenance["stop_reason"] == r.stop_reason
+
+
+def test_api_study_keywords_spell_the_commands_options():
+    from robocosim.api import _argv
+
+    argv = _argv("robustness", "s.toml", {
+        "step_sizes": [1e-4, 1.25e-4], "vary": {"arm.m2": "0.5:2", "controller.motor_factor":
+                                               "0.9:3"},
+        "criterion": ["max_task_error_mm<=20"], "no_margins": True, "no_report": False,
+        "samples": None, "output_dir": "out/rb"})
+    assert argv == ["robustness", "s.toml", "--step-sizes", "0.0001,0.000125",
+                    "--vary", "arm.m2=0.5:2", "--vary", "controller.motor_factor=0.9:3",
+                    "--criterion", "max_task_error_mm<=20", "--no-margins",
+                    "--output-dir", "out/rb"]
