@@ -40,7 +40,7 @@ CONFIGURATIONS = {
 BRACKETS = {"jacobi": (1e-4, 2e-4), "monolithic": (2e-4, 3e-4)}
 DEFAULT_BRACKET = (2e-4, 3e-4)
 #: shorter runs cannot judge the brackets: above the limit, the burst that breaks the
-#: criterion grows near t = 0.46 s (README, the margin); the criterion reads the current
+#: criterion grows near t = 0.46 s (docs/studies/margin.md); the criterion reads the current
 #: error after 50 ms
 MIN_STOP_TIME = 0.6
 #: the cost is a run of --cost-time less one of 10 ms: shorter, the difference is noise

@@ -194,7 +194,7 @@ folder = extract({str(arm_fmu)!r})
 r = simulate_fmu(folder, stop_time=0.1, step_size=1e-3, start_values={{'q2_start': 1.0}})
 assert abs(r['q2'][0] - 1.0) < 1e-12 and len(r) > 10
 print('ok', r['q1'][-1], flush=True)
-# pythonfmu <= 0.7 corrupts the heap at exit while its library is loaded (README, "Process
+# pythonfmu <= 0.7 corrupts the heap at exit while its library is loaded (docs/fmus.md, "Process
 # exit"); robocosim calls its finaliser itself, as this plain-fmpy process must too
 lib = ctypes.CDLL(os.path.join(folder, 'binaries', platform, 'TwoLinkArm.so'))
 lib.finalizePythonInterpreter()

@@ -118,7 +118,7 @@ def test_at_the_papers_step_it_tracks_at_least_as_well_as_task_space_on_the_refe
     paper = _reference_metrics(run_reference(_scenario(1e-4, "task_space", stop=0.4)))
     sampled = _reference_metrics(run_reference(_scenario(1e-4, stop=0.4)))
     assert paper["end_s"] == sampled["end_s"] == pytest.approx(0.4)
-    assert paper["max_task_error_mm"] == pytest.approx(5.8, abs=0.1)  # the README's value
+    assert paper["max_task_error_mm"] == pytest.approx(5.8, abs=0.1)  # docs/controllers.md's value
     assert sampled["max_task_error_mm"] <= 1.0 * paper["max_task_error_mm"]
     assert sampled["max_voltage_V"] <= VOLTAGE_V
     assert sampled["max_current_error_after_50ms_A"] <= CURRENT_A
@@ -173,7 +173,7 @@ def test_the_scenarios_uncertainties_are_the_papers_and_are_in_effect(fmus):
     assert _meets_moonshot(compute_metrics(run_scenario(doubled)))
 
 
-# -- what each ingredient buys at 1 ms (the README's table, asserted) ----------------------
+# -- what each ingredient buys at 1 ms (docs/controllers.md's table, asserted) -------------------
 
 def test_what_each_ingredient_buys_at_1ms(fmus):
     def metrics(**params):
