@@ -118,6 +118,18 @@ KEY_DOCS = {
     "replace": ("instance -> FMU file (relative to this file): a vendor's FMU swapped in",
                 None),
     "ports": ("instance.connector -> the new FMU's variable, or a table (below)", None),
+    "plant": ("a controller's plant quantity (its PLANT: `link_lengths` for the paper's laws) "
+              "-> its sources: FMU parameters `instance.variable` (converted from their "
+              "unit), system parameter connectors or numbers", "the law's declared sources "
+              "(`arm.l1`, `arm.l2`)"),
+    "controller_fmu": ("the component that is a sampled controller, declared (below)",
+                       "none: no component is one"),
+    "controller_fmu.instance": ("the component: its outputs are held samples, the metrics "
+                                "compare its sample at t_k with the plant at t_k", "required"),
+    "controller_fmu.period": ("its parameter holding the sample period [s]: a step must "
+                              "divide it", "none: not checked"),
+    "controller_fmu.checks": ("a built-in law whose plant checks (path in reach) apply, with "
+                              "the FMU's parameters of the same names", "none"),
     "simulation.start_time": ("start time [s]", "the SSD's DefaultExperiment startTime, "
                                                 "else 0"),
     "simulation.stop_time": ("stop time [s]", "the SSD's DefaultExperiment stopTime; "
@@ -141,7 +153,8 @@ KEY_DOCS = {
     "simulation.implicit_nonconvergence": ("a step still apart after max iterations: stop "
                                            "the run, or accept it and count it", None),
     "simulation.implicit_first_guess": ("the first guess of the end-of-step values", None),
-    "controller.name": ("the control law (the table below)", "none: open loop"),
+    "controller.name": ("the control law (the table below), `module:Class` or "
+                        "`file.py:Class` (relative to this file)", "none: open loop"),
     "controller.period": ("sample period [s], a whole multiple of step_size",
                           "the step: it samples every step"),
     "controller.parameters": ("the law's parameters (the tables below)", None),
@@ -149,7 +162,8 @@ KEY_DOCS = {
                             None),
     "initial_state.from_controller": ("start the plant at the controller's desired state "
                                       "(zero initial tracking error)", None),
-    "initial_state.link_lengths": ("the true link lengths [m], for the task-space laws",
+    "initial_state.link_lengths": ("the true link lengths [m], for the task-space laws; "
+                                   "used when the system has no arm parameters to read",
                                    "the arm FMU's own"),
     "output.variables": ("extra FMU outputs to record (instance.variable)", None),
     "output.record_every": ("record every n-th communication step", None),

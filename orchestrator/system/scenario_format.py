@@ -145,8 +145,16 @@ def markdown() -> str:
         "",
         *_table(""),
     ]
-    for section in ("simulation", "controller", "initial_state", "output"):
+    for section in ("simulation", "controller", "initial_state", "output", "controller_fmu"):
         lines += ["", f"## `[{section}]`", "", *_table(section)]
+    lines += ["", "## `[plant]`", "",
+              "`quantity = [source, ...]`: where a controller's plant quantity (its `PLANT`; "
+              "the paper's laws need `link_lengths`, two lengths [m]) comes from. A source is "
+              "an FMU parameter `\"instance.variable\"` (its value as the run sets it, "
+              "converted from its declared unit), a system parameter connector, or a number "
+              "in the quantity's unit. Left out: the law's declared sources (`arm.l1`, "
+              "`arm.l2`), else `[initial_state] link_lengths`; a source that is not there "
+              "refuses the run by name. See [controllers](controllers.md)."]
     lines += ["", "## `[start_values]`", "",
               "`\"instance.variable\" = value` or `connector = value`: a number, boolean or "
               "string, typed against what it sets (a Boolean takes `true`/`false`, an "
