@@ -86,3 +86,46 @@ def test_voltage_saturation_is_off_by_default_and_clips_when_set(fmus):
     assert np.max(np.abs(limited.results["u1"])) <= 24.0
     assert np.max(np.abs(limited.results["u2"])) <= 24.0
     assert compute_metrics(limited)["final_task_error_mm"] < 10.0  # still tracks
+
+
+def test_the_built_in_laws_are_registered_as_entry_points_as_a_plugin_would_be():
+    """pyproject.toml's group robocosim.controllers names exactly the built-in laws."""
+    import tomllib
+
+    from conftest import ROOT
+    from robocosim.controllers import CONTROLLERS
+
+    group = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "entry-points"]["robocosim.controllers"]
+    assert group == {name: f"{cls.__module__}:{cls.__qualname__}"
+                     for name, cls in CONTROLLERS.items()}
+
+
+def test_a_controller_from_an_installed_entry_point_is_found(monkeypatch):
+    """A name that is not built in is looked up in the entry point group (as a package
+    that registers a law would make it known)."""
+    from importlib import metadata
+
+    from robocosim.controllers import controller_class
+    from robocosim.controllers.laws import TaskSpaceVoltageLaw
+
+    class Law(TaskSpaceVoltageLaw):
+        name = "vendor_law"
+
+    point = metadata.EntryPoint("vendor_law", "x:Law", "robocosim.controllers")
+    monkeypatch.setattr(metadata.EntryPoint, "load", lambda self: Law)
+    monkeypatch.setattr(metadata, "entry_points",
+                        lambda group=None: [point] if group == "robocosim.controllers" else [])
+    assert controller_class("vendor_law") is Law
+    with pytest.raises(ValueError, match="unknown controller 'vendr_law'"):
+        controller_class("vendr_law")
+
+
+def test_a_class_that_is_not_a_controller_is_refused_by_name(tmp_path):
+    from robocosim.controllers import controller_class
+
+    (tmp_path / "mine.py").write_text("class Law:\n    pass\n")
+    with pytest.raises(ValueError, match="Law is not a subclass"):
+        controller_class("mine.py:Law", tmp_path)
+    with pytest.raises(ValueError, match="has no 'Other'"):
+        controller_class("mine.py:Other", tmp_path)

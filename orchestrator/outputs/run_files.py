@@ -100,6 +100,10 @@ def run_metadata(scenario, execution=None, result=None, packages=None) -> dict:
             fmus=components, stepper="native" if execution.native is not None else "python",
             controller=execution.controller.describe() if execution.controller else None,
             initial_state=execution.initial_state,
+            # the controller's plant quantities (run/plant.py): values and where from
+            plant={name: {"values": list(v), "from": execution.plant_sources.get(name)}
+                   for name, v in getattr(execution, "plant", {}).items()},
+            controller_fmu=sc.controller_fmu or None,
             digests=digests(sc.path, sc.system, components),
             packages=packages or package_versions())
         if hasattr(execution.algorithm, "options"):  # e.g. implicit's, defaults included

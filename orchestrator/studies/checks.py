@@ -199,7 +199,7 @@ def check_combinations(plan, scenario) -> list[str]:
 
 def check_controllers(plan, scenario) -> None:
     """Every controller of the axis exists and takes every controller.NAME = value given."""
-    from robocosim.controllers import CONTROLLERS, make_controller
+    from robocosim.controllers import controller_class, make_controller
 
     ctl_params = {k.split(".", 1)[1]: v for k, v in plan.params.items()
                   if k.startswith("controller.")}
@@ -213,16 +213,17 @@ def check_controllers(plan, scenario) -> None:
     for name in dict.fromkeys(n for n in names if n is not None):
         own = scenario.controller_parameters if name == scenario.controller else {}
         try:
-            make_controller(name, period, own)
+            make_controller(name, period, own, base_dir=scenario.base_dir)
         except Exception as err:
             option = "--controller" if name != scenario.controller else str(scenario.path)
             raise ScenarioError(f"{option} {name}: {err}") from None
-        defaults = getattr(CONTROLLERS[name], "DEFAULTS", {})
+        defaults = getattr(controller_class(name, scenario.base_dir), "DEFAULTS", {})
         for param, values in ctl_params.items():
             for value in values:
                 _check_parameter_type(name, param, value, defaults.get(param))
                 try:
-                    make_controller(name, period, {**own, param: value})
+                    make_controller(name, period, {**own, param: value},
+                                    base_dir=scenario.base_dir)
                 except Exception as err:
                     raise ScenarioError(f"--param controller.{param}={value!r} "
                                         f"(controller {name}): {err}") from None

@@ -127,7 +127,10 @@ class ReferenceLoop:
         self.controller = None
         if sc.controller:
             self.h = sc.step_size * sc.controller_decimation()
-            self.controller = make_controller(sc.controller, self.h, sc.controller_parameters)
+            # the true arm this model runs is the controller's plant, as in the run
+            self.controller = make_controller(sc.controller, self.h, sc.controller_parameters,
+                                              {"link_lengths": (arm_p.l1, arm_p.l2)},
+                                              sc.base_dir)
             if sc.initial_from_controller:  # for the arm this model runs (as execution.py)
                 lengths = (arm_p.l1, arm_p.l2)
                 if sc.link_lengths_given and tuple(sc.link_lengths) != lengths:

@@ -178,7 +178,7 @@ def _check_float_parameter(name, controllers, scenario) -> None:
 
     param = name.split(".", 1)[1]
     for ctl in dict.fromkeys(c or scenario.controller for c in controllers):
-        spec = parameter_spec(ctl).get(param)
+        spec = parameter_spec(ctl, scenario.base_dir).get(param)
         if spec is not None and spec.kind != "float":
             raise ScenarioError(f"--vary {name}: controller {ctl}'s {param} is "
                                 f"{spec.expected()}, not a number to bisect")

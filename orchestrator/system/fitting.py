@@ -209,7 +209,7 @@ def _scenario_problems(sc, system: SystemStructure, variables, original) -> list
 
         try:
             ctl = make_controller(sc.controller, sc.step_size * sc.controller_decimation(),
-                                  sc.controller_parameters)
+                                  sc.controller_parameters, base_dir=sc.base_dir)
         except (ValueError, TypeError, RobocosimError) as err:
             return [f"{where}: controller: {err}"]
         # connected in the SSD (a connection dropped for a port problem is that problem)

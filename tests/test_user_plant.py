@@ -1,0 +1,124 @@
+"""A plant and a controller of one's own, from outside robocosim (examples/pendulum/): a
+DC motor driving a pendulum link built here with pythonfmu, its own SSD, a user's law in
+its own file named `pendulum_law.py:PendulumLaw`; run, checked and swept through the CLI
+and run through the Python API, without touching robocosim's code (issue 17)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import ROOT
+from robocosim.orchestrator.cli.main import main
+
+EXAMPLE = ROOT / "examples" / "pendulum"
+
+
+@pytest.fixture(scope="module")
+def example(tmp_path_factory):
+    """The example copied to a folder of its own, its FMU built there (as its README)."""
+    from pythonfmu.builder import FmuBuilder
+
+    folder = tmp_path_factory.mktemp("pendulum") / "pendulum"
+    shutil.copytree(EXAMPLE, folder)
+    FmuBuilder.build_FMU(folder / "MotorPendulum.py", dest=folder)
+    return folder
+
+
+def _law_module(folder: Path):
+    spec = importlib.util.spec_from_file_location("pendulum_law_for_the_test",
+                                                  folder / "pendulum_law.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _monolithic(law, t_stop, h):
+    """The same equations (MotorPendulum.py's docstring) as one ODE, integrated to 1e-12
+    with scipy, the law sampled every h and its voltage held: the independent truth."""
+    from scipy.integrate import solve_ivp
+
+    R, L, Kb, H, m, l, g, b = 2.0, 0.05, 0.5, 0.5, 1.0, 0.5, 9.81, 0.02
+    J = m * l * l / 3.0
+
+    def rhs(t, x, u):
+        q, w, i = x
+        return [w, (H * i - m * g * 0.5 * l * math.sin(q) - b * w) / J,
+                (u - R * i - Kb * w) / L]
+
+    x, rows = [0.0, 0.0, 0.0], []
+    for k in range(int(round(t_stop / h))):
+        t = k * h
+        (u,), _ = law.step(t, tuple(x))
+        rows.append((t, *x, u))
+        x = solve_ivp(rhs, (t, t + h), x, args=(u,), method="DOP853", rtol=1e-12,
+                      atol=1e-14).y[:, -1].tolist()
+    return np.array(rows)
+
+
+def test_a_users_plant_and_law_run_from_the_cli_as_the_equations_say(example, tmp_path):
+    assert main(["check", str(example / "pendulum.toml")]) == 0
+    out = tmp_path / "run"
+    assert main(["run", str(example / "pendulum.toml"), "--stop-time", "0.5", "--no-plots",
+                 "--output-dir", str(out)]) == 0
+    r = np.genfromtxt(out / "results.csv", delimiter=",", names=True)
+    meta = json.loads((out / "run.json").read_text())
+    # the FMU's length, declared in mm, reached the law in m
+    assert meta["plant"]["length"]["values"] == [0.5]
+    assert "mm = 0.5 m" in meta["plant"]["length"]["from"]
+    law = _law_module(example).PendulumLaw(1e-3, plant={"length": (0.5,), "mass": (1.0,)})
+    ref = _monolithic(law, 0.5, 1e-3)
+    n = len(ref)
+    for j, name in enumerate(("q", "w", "i", "u"), start=1):
+        assert np.allclose(r[name][:n], ref[:, j], rtol=0, atol=1e-6), name
+    # and the law does its job: the link follows its reference after the start-up
+    assert np.max(np.abs(r["q"] - r["q_d"])[200:]) < 0.02
+
+
+def test_a_users_law_with_a_mistaken_parameter_is_refused_by_name(example, tmp_path, capsys):
+    code = main(["run", str(example / "pendulum.toml"), "--set", "controller.kq=1",
+                 "--output-dir", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "kq" in err and "kp" in err
+
+
+def test_a_users_law_file_that_is_not_there_is_refused_by_name(example, tmp_path, capsys):
+    scenario = tmp_path / "p.toml"
+    scenario.write_text((example / "pendulum.toml").read_text()
+                        .replace('system = "SystemStructure.ssd"',
+                                 f'system = "{(example / "SystemStructure.ssd").as_posix()}"')
+                        .replace("pendulum_law.py:PendulumLaw", "no_such_law.py:Law"))
+    assert main(["run", str(scenario), "--output-dir", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_law.py" in err and "not found" in err
+
+
+def test_a_users_plant_and_law_are_swept(example, tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(example / "pendulum.toml"), "--step-sizes", "1e-3,2e-3",
+                 "--no-margin", "--workers", "1", "--stop-time", "0.2",
+                 "--output-dir", str(out)]) in (0, 1)
+    import csv
+
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    assert sorted(float(r["step_size"]) for r in rows) == [1e-3, 2e-3]
+    assert all(r["status"] == "ok" and r["completed"] == "True" for r in rows)
+
+
+def test_a_users_plant_and_law_run_from_python(example, tmp_path):
+    import robocosim
+
+    result = robocosim.run(example / "pendulum.toml", stop_time=0.2)
+    out = tmp_path / "cli"
+    assert main(["run", str(example / "pendulum.toml"), "--stop-time", "0.2", "--no-plots",
+                 "--output-dir", str(out)]) == 0
+    cli = np.genfromtxt(out / "results.csv", delimiter=",", names=True)
+    for name in ("q", "u"):  # results.csv holds 16 significant digits (fmpy's %.16g)
+        assert len(result[name]) == len(cli[name])
+        assert np.allclose(result[name], cli[name], rtol=1e-15, atol=1e-300), name
