@@ -450,3 +450,18 @@ def test_an_fmi3_step_that_returns_early_ends_or_stops_the_run_as_fmpy_does(
         assert ("S: fmi3DoStep returned early in the step from t = 0.9 s; its last "
                 "successful time is 0.95 s") in done.stderr
         assert ours["time"][-1] == pytest.approx(0.9)
+
+
+def test_the_python_api_records_what_it_is_told_and_refuses_one_sided_units_when_strict(
+        std, tmp_path):
+    from robocosim.orchestrator.common.errors import RobocosimError
+
+    import robocosim
+
+    comps = {"A": std["FeedthroughVolt"], "B": std["Feedthrough"]}
+    system = std_fmus.write_ssd(tmp_path / "s", comps, [("A.r_out", "B.r_in")], stop=0.2,
+                                values={"A.r_in": 2.0})
+    result = robocosim.run(system, record=["B.r_out"])
+    assert result.results.dtype.names == ("time", "B.r_out")
+    with pytest.raises(RobocosimError, match="strict_units refuses it"):
+        robocosim.run(system, strict_units=True)

@@ -68,8 +68,8 @@ def prepare_scenario(args):
             raise RobocosimError(f"--record-every {args.record_every}: record every n-th "
                                  "step needs a whole number n >= 1")
         scenario.record_every = args.record_every
-    scenario.outputs = [*scenario.outputs, *(args.record or [])]
-    if args.strict_units:
+    scenario.outputs = [*scenario.outputs, *(getattr(args, "record", None) or [])]
+    if getattr(args, "strict_units", False):
         scenario.strict_units = True
     if args.format == "npz" and args.reference:
         raise RobocosimError("--format npz with --reference: the reference is written as "

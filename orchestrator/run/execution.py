@@ -557,9 +557,12 @@ class Execution:
         except StepDiscarded as err:  # the FMU stopped inside the step from t_k
             reason = str(err)
             if err.terminated:  # it asks to end there: the run is complete (FMI 2.0 4.2.3)
-                completed, ended_at = True, max(err.last_time, t)
-                log.warning("%s: the run ends there, complete", reason)
-                self._record_end(k, ended_at, native_recorder)
+                try:
+                    self._record_end(k, max(err.last_time, t), native_recorder)
+                    completed, ended_at = True, max(err.last_time, t)
+                    log.warning("%s: the run ends there, complete", reason)
+                except SimulationError as last_row:  # its outputs there are not finite
+                    reason = f"{reason}, but {last_row}"
         except SimulationError as err:  # StepFailure included
             reason = str(err)
         except KeyboardInterrupt:

@@ -130,8 +130,8 @@ class _Provenance(Observer):
 
 
 def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_period=None,
-        set=None, record_every=None, stepper="auto", output_dir=None, overwrite=False,
-        plots=False) -> Result:
+        set=None, record_every=None, record=None, strict_units=False, stepper="auto",
+        output_dir=None, overwrite=False, plots=False) -> Result:
     """Run a scenario (.toml) or an SSP system (folder, .ssd, .ssp) and return its
     :class:`Result`. Keywords are ``robocosim run``'s options; ``output_dir`` writes the
     run's files there too (results.csv, metrics.json, run.json, the plots if ``plots``)."""
@@ -148,7 +148,9 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
         scenario=Path(scenario), step_size=_number("step_size", step_size),
         stop_time=_number("stop_time", stop_time), algorithm=algorithm,
         controller_period=_number("controller_period", controller_period),
-        set=_set_items(set), record_every=record_every, format="csv", reference=False,
+        set=_set_items(set), record_every=record_every,
+        record=[record] if isinstance(record, str) else list(record or []),
+        strict_units=bool(strict_units), format="csv", reference=False,
         output_dir=None if output_dir is None else str(output_dir), overwrite=overwrite)
     if algorithm is not None and not isinstance(algorithm, str):
         raise RobocosimError(f"algorithm={algorithm!r}: must be a name")
