@@ -465,3 +465,17 @@ def test_the_python_api_records_what_it_is_told_and_refuses_one_sided_units_when
     assert result.results.dtype.names == ("time", "B.r_out")
     with pytest.raises(RobocosimError, match="strict_units refuses it"):
         robocosim.run(system, strict_units=True)
+
+
+def test_the_recording_budget_counts_the_columns_recorded(std, tmp_path):
+    from robocosim.orchestrator.core.observers import TimeSeriesRecorder
+    from robocosim.orchestrator.run.execution import run_scenario
+    from robocosim.orchestrator.system.scenario import scenario_from_system
+
+    comps = {n: std["Feedthrough"] for n in "AB"}
+    system = std_fmus.write_ssd(tmp_path / "s", comps, [("A.r_out", "B.r_in")], stop=0.2)
+    sc = scenario_from_system(system)
+    sc.outputs = ["B.r_out"]
+    recorder = TimeSeriesRecorder()
+    run_scenario(sc, [recorder])
+    assert recorder.plan.columns == 2  # time and B.r_out, not every output read

@@ -142,7 +142,9 @@ class TimeSeriesRecorder(Observer):
                                         == "Boolean":
                                     booleans.add(name)
                     width += p.n_in
-        self.plan = self._plan(execution, n_steps, max(width, len(self._names)))
+        # the budgets count the columns recorded: those named, when names were given
+        self.plan = self._plan(execution, n_steps, len(self._names) if keep is not None
+                               else max(width, len(self._names)))
         rows = self._rows_for(n_steps)
         block = self.block_rows or self.BLOCK_BYTES // (8 * width)
         self._data = np.full((max(1, min(rows, block)), width), np.nan)
