@@ -28,6 +28,7 @@ from .typed_text import option_float, option_int
 log = logging.getLogger("robocosim")
 
 EXIT_STOPPED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_SIGTERM = 1, 2, 130, 143
+EXIT_UNSTABLE = 3  # run --fail-unstable: the run completed, its verdict is not "stable"
 EXIT_SIGTERM_SAID = -143  # internal: SIGTERM, and the subcommand has said so already
 
 EXIT_CODES = """exit codes:
@@ -35,6 +36,8 @@ EXIT_CODES = """exit codes:
   1    the run stopped early (an FMU error, a non-finite value, a controller that
        raised); everything recorded up to then is kept
   2    a mistake in the command, the scenario or a file (one line names it)
+  3    run --fail-unstable: the run completed but is not judged stable (UNSTABLE, or
+       too short to judge); without --fail-unstable such a run exits 0
   130  interrupted by Ctrl-C (a run keeps its results up to then)
   143  ended by SIGTERM (a run keeps its results up to then)"""
 
@@ -206,7 +209,7 @@ def _check_whole_steps(scenario) -> None:
 def _run_in(args, scenario, out: Path) -> int:
     from .execution import run_scenario
     from .observers import ProgressBar, RunFilesWriter, TimeSeriesRecorder
-    from .summary import print_summary
+    from .summary import print_header, print_summary
 
     npz = args.format == "npz"  # results.npz from memory at the end: nothing streamed
     recorder = TimeSeriesRecorder(scenario.record_every,
@@ -218,6 +221,7 @@ def _run_in(args, scenario, out: Path) -> int:
         observers.insert(0, _earlier_run_remover(out))
     if args.progress or (args.progress is None and sys.stderr.isatty()):
         observers.append(ProgressBar())
+    print_header(scenario)  # what runs, before it runs
     try:
         result = run_scenario(scenario, observers, logging_on=not args.no_fmu_logging,
                               stepper=args.stepper)
@@ -243,6 +247,7 @@ def _run_in(args, scenario, out: Path) -> int:
     metrics = dict(writer.metrics)  # as written to metrics.json
     if args.reference:
         metrics = _add_reference(scenario, result, out, metrics, writer)
+    metrics = _add_verdict(scenario, result, out, metrics, margin=not args.no_margin)
     print_summary(result, metrics, writer.files)
     if not result.completed:
         kept = (f"metrics.json covers the run up to t = {result.stop_time_reached:.6g} s"
@@ -250,7 +255,35 @@ def _run_in(args, scenario, out: Path) -> int:
                 f"results up to t = {result.stop_time_reached:.6g} s kept in {out}")
         print(f"robocosim: run stopped: {result.stop_reason}; {kept}", file=sys.stderr)
         return 128 + result.interrupted if result.interrupted else EXIT_STOPPED
+    if args.fail_unstable and metrics.get("stable") is not True:
+        print(f"robocosim: --fail-unstable: {metrics.get('stability_reason')}",
+              file=sys.stderr)
+        return EXIT_UNSTABLE
     return 0
+
+
+def _add_verdict(scenario, result, out, metrics, margin=True):
+    """The run's one stability verdict (orchestrator/verdict.py): its margin at the
+    sweep's default settings where the run completed and is long enough (the run again,
+    branched window by window on the Python stepper), then the thresholds and the margin
+    judged; written into metrics.json."""
+    from .jsonio import write_json
+    from .verdict import judge
+
+    if not margin:
+        metrics.update(stability_margin=None, margin_at=None,
+                       margin_error="no margin: --no-margin")
+    elif result.completed:
+        from .studies.sweep import margin_of_run
+
+        if sys.stderr.isatty():
+            print("measuring the stability margin (--no-margin skips it) ...",
+                  file=sys.stderr, flush=True)
+        metrics.update(margin_of_run(scenario))
+    verdict = judge(metrics)
+    metrics.update(verdict.as_dict())
+    write_json(out / "metrics.json", metrics)
+    return metrics
 
 
 def _add_reference(scenario, result, out, metrics, writer):
@@ -614,6 +647,11 @@ def make_parser() -> argparse.ArgumentParser:
                         "report cosim_error_mm")
     r.add_argument("--progress", action="store_true", default=None,
                    help="draw a progress bar on stderr (default: when stderr is a terminal)")
+    r.add_argument("--no-margin", action="store_true",
+                   help="skip the stability margin (the run again, kicked window by window); "
+                        "the verdict is then the thresholds' alone")
+    r.add_argument("--fail-unstable", action="store_true",
+                   help="exit 3 when the run completes but is not judged stable")
     r.add_argument("--no-fmu-logging", action="store_true",
                    help="instantiate the FMUs with logging off (their errors may go unsaid)")
     r.set_defaults(func=_run)

@@ -14,7 +14,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import SCENARIOS
 
 DIGESTS = json.loads((Path(__file__).parent / "data" / "results_digests.json").read_text())

@@ -81,7 +81,8 @@ def make_client(scheduler: str | None = None, workers: int | None = None,
 
 def execute(client, task, specs, table, progress: Progress | None = None, judge=None):
     """Submit `task(spec)` for every spec whose run_key is not yet in `table`; add each
-    row as it arrives (``row["stable"] = judge(row)`` when a judge is given). A task the
+    row as it arrives (with a judge, a Thresholds: the verdict's ``stable`` and
+    ``stability_reason``). A task the
     engine gave up on (its workers kept dying) is a row with the engine's error."""
     from dask.distributed import as_completed
 
@@ -96,8 +97,9 @@ def execute(client, task, specs, table, progress: Progress | None = None, judge=
             row = {k: spec.get(k) for k in AXES}
             row.update(run_key=spec["run_key"], inputs=spec["inputs"], status="error",
                        error=f"engine: {type(err).__name__}: {err}")
-        if judge is not None:
-            row["stable"] = judge(row)
+        if judge is not None:  # the one verdict (orchestrator/verdict.py), and why
+            verdict = judge.judge(row)
+            row["stable"], row["stability_reason"] = verdict.stable, verdict.reason
         table.add(row)
         if progress:
             progress.update(row)

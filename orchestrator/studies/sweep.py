@@ -47,7 +47,8 @@ from pathlib import Path
 
 from ..errors import ScenarioError
 from ..typed_text import decimal_value, is_decimal
-from .checks import check_bisect_tol, check_plan, positive_finite, runnable
+from ..verdict import NOT_APPLICABLE, Thresholds
+from .checks import check_bisect_tol, check_plan, runnable
 from .margin import MarginSettings
 from .runner import Progress, execute, make_client
 from .table import AXES, COLUMNS, MARGIN, METRICS, RunTable
@@ -68,34 +69,9 @@ def period_fits(h: float, period: float) -> bool:
     return n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, ratio)
 
 
-@dataclass(frozen=True)
-class Stability:
-    max_task_error_mm: float = 200.0
-    max_voltage_V: float = 200.0
-    max_current_error_A: float = 1.0
-
-    def __post_init__(self):
-        for option, value in (("--stable-task-error-mm", self.max_task_error_mm),
-                              ("--stable-voltage-V", self.max_voltage_V),
-                              ("--stable-current-error-A", self.max_current_error_A)):
-            positive_finite(value, option)
-
-    def __call__(self, row: dict) -> bool:
-        if row.get("status") != "ok":
-            return False
-        has_currents = row.get("max_current_A") not in (None, "")
-        after_50ms = row.get("max_current_error_after_50ms_A")
-        if has_currents and after_50ms in (None, ""):
-            return False  # a run too short to judge its current loop is not judged stable
-        try:
-            err = float(row["max_task_error_mm"])
-            volt = float(row.get("max_voltage_V") or 0.0)
-            cur = float(after_50ms or 0.0)
-        except (TypeError, ValueError):
-            return False
-        return (all(math.isfinite(v) for v in (err, volt, cur))
-                and err <= self.max_task_error_mm and volt <= self.max_voltage_V
-                and cur <= self.max_current_error_A)
+#: the thresholds of a stable run; the verdict itself (thresholds, then the margin) is
+#: orchestrator/verdict.py's, the one every run, study, report and picture reads
+Stability = Thresholds
 
 
 def input_digest(scenario_path) -> str:
@@ -248,11 +224,6 @@ def run_one(spec: dict) -> dict:
     return row
 
 
-#: a margin_error that says the margin does not apply (no Python controller to kick, an FMU
-#: without state get/set): the run is judged by the thresholds alone, not called unstable
-NOT_APPLICABLE = "not applicable: "
-
-
 def _margin_of(sc, settings: dict | None, monolithic: bool) -> dict:
     """The MARGIN columns of a run: the margin and where, or why there is none."""
     from ..errors import FmuError, SimulationError
@@ -279,6 +250,30 @@ def _margin_of(sc, settings: dict | None, monolithic: bool) -> dict:
         return {"stability_margin": None, "margin_at": None, "margin_error": why}
     return {"stability_margin": m.margin, "margin_at": float(f"{m.at:.10g}"),
             "margin_error": ""}
+
+
+def auto_margin_settings(sc) -> MarginSettings | str:
+    """The margin's default settings for a run of `sc` (the sweep's "auto": the default
+    window, at least 2 BLOCKS of the longest step or controller period), or why they do not
+    fit the run (a text starting "no margin")."""
+    from .margin import BLOCKS
+
+    longest = max(sc.step_size, sc.controller_period or sc.step_size)
+    auto = MarginSettings(window=max(MarginSettings.window, 2 * BLOCKS * longest))
+    try:
+        auto.check(sc.stop_time, sc.start_time, longest)
+    except ScenarioError as err:
+        return f"no margin: the run is too short for the default window ({err})"
+    return auto
+
+
+def margin_of_run(sc) -> dict:
+    """The MARGIN columns of one run of `sc` at the default settings (`robocosim run`, a
+    robustness study's run), or why there is none."""
+    settings = auto_margin_settings(sc)
+    if isinstance(settings, str):
+        return {"stability_margin": None, "margin_at": None, "margin_error": settings}
+    return _margin_of(sc, settings.as_dict(), monolithic=False)
 
 
 @dataclass
@@ -563,7 +558,7 @@ def _margin(row):
     value = row.get("stability_margin")
     if value in (None, ""):
         why = str(row.get("margin_error") or "")
-        return "skip" if not why or why.startswith(("no margin asked", NOT_APPLICABLE)) \
+        return "skip" if not why or why.startswith(("no margin", NOT_APPLICABLE)) \
             else None
     value = float(value)
     return value if math.isfinite(value) else None
