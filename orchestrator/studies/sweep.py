@@ -72,6 +72,7 @@ def period_fits(h: float, period: float) -> bool:
 #: the thresholds of a stable run; the verdict itself (thresholds, then the margin) is
 #: orchestrator/verdict.py's, the one every run, study, report and picture reads
 Stability = Thresholds
+DEFAULT_STABILITY = Thresholds()
 
 
 def input_digest(scenario_path) -> str:
@@ -459,7 +460,7 @@ def plan_rows(plan: SweepPlan, rows) -> list[dict]:
     return mine
 
 
-def run_sweep(plan: SweepPlan, output_dir: Path, client, stable: Stability = Stability(),
+def run_sweep(plan: SweepPlan, output_dir: Path, client, stable: Stability = DEFAULT_STABILITY,
               bisect_tol: float | None = 0.1, progress: bool = True, log=print,
               margin_tol: float = 0.02, lock=None) -> dict:
     """The grid, then the margin's roots and the threshold bisection; returns per

@@ -30,8 +30,8 @@ AXES = ("step_size", "controller_period", "algorithm", "coupling", "controller",
 #: why there is none when there is none
 MARGIN = ("stability_margin", "margin_at", "margin_error")
 #: `inputs` is the digest of the scenario, system, FMUs and robocosim version a row ran with
-COLUMNS = ("run_key", "inputs", "status", "stable", "stability_reason", "error", *AXES, *MARGIN, *METRICS,
-           "worker")
+COLUMNS = ("run_key", "inputs", "status", "stable", "stability_reason", "error", *AXES, *MARGIN,
+           *METRICS, "worker")
 
 
 def cell(value):
