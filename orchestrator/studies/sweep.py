@@ -690,11 +690,39 @@ def _margin_text(b, steps) -> str:
     return "n/a"
 
 
+def _headline(b: dict, hs, hu, rows, stable, steps):
+    """(maximum stable step, its text, what limited it) of one configuration: the margin's
+    root, unless a run at or below it is judged unstable (a threshold broken where the
+    margin is still > 0): then the largest stable run below that one, so the headline and
+    every run's verdict agree."""
+    root = b["root"]
+    if root is not None and (hu is None or hu > root):
+        return root, f"{root:.4g}", "margin's root"
+    if hu is not None and (root is not None or hs is not None):
+        at = [r for r in rows if r.get("phase") != "root"
+              and float(r["step_size"]) == hu and not stable(r)]
+        why = stable.judge(at[0]).reason if at else "unstable"
+        text = f"{hs:.4g}" if hs is not None else f"< {min(steps):g}"
+        return hs, text, f"the run at {hu:.4g} s: {why}"
+    if b["lo"] is not None and b["hi"] is None:
+        why = "no unstable run on the grid: a longer step would find the limit"
+    elif b["lo"] is None and b["hi"] is not None:
+        why = "no stable run on the grid: a shorter step would find the limit"
+    else:
+        why = "no margin measured"
+    return None, _margin_text(b, steps), why
+
+
 def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, tol):
     """max_stable_step.json/.csv, the table on stdout and the plots, from this plan's rows."""
     step = min(plan.step_sizes)
     thresholds, roots = result["threshold_max_stable_step"], result["max_stable_step"]
-    margin_limit = {c: b["root"] for c, b in roots.items()}
+    empty = {"lo": None, "hi": None, "root": None, "m_lo": None, "m_hi": None,
+             "evaluations": 0}
+    heads = {c: _headline(roots.get(c, empty), *thresholds[c],
+                          [r for r in all_rows if plan.config_of(r) == c], stable,
+                          plan.step_sizes) for c in thresholds}
+    margin_limit = {c: h[0] for c, h in heads.items()}  # what every ratio and plot reads
     rows = []
     for c in sorted(thresholds, key=_label):
         hs, hu = thresholds[c]
@@ -712,8 +740,10 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
         else:
             verdict = (f"< {min(plan.step_sizes):g}" if hs is None else
                        (f">= {hs:g}" if hu is None else f"{hs:.4g}"))
-        rows.append({"configuration": _label(c), "max_stable_step": b["root"],
-                     "max_stable_step_text": _margin_text(b, plan.step_sizes),
+        headline, text, limited_by = heads[c]
+        rows.append({"configuration": _label(c), "max_stable_step": headline,
+                     "max_stable_step_text": text, "limited_by": limited_by,
+                     "margin_root_s": b["root"],
                      "margin_bracket_low_s": b["lo"], "margin_at_low_per_s": b["m_lo"],
                      "margin_bracket_high_s": b["hi"], "margin_at_high_per_s": b["m_hi"],
                      "margin_root_runs": b["evaluations"],
@@ -722,10 +752,8 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
                      "stable_step_vs_jacobi_zoh": gain,
                      "stable_step_vs_monolithic": vs_mono,
                      f"task_error_at_{step:g}s_vs_jacobi_zoh": error_ratio})
-    definition = {"completed": True, "max_task_error_mm <=": stable.max_task_error_mm,
-                  "max_voltage_V <=": stable.max_voltage_V,
-                  "max_current_error_after_50ms_A <=": stable.max_current_error_A,
-                  "bisection_rel_tol": tol}
+    definition = {"completed": True, **stable.as_dict(), "bisection_rel_tol": tol,
+                  "verdict": "orchestrator/verdict.py: the thresholds, then the margin"}
     margin = plan.margin.as_dict() if isinstance(plan.margin, MarginSettings) else None
     (out / "max_stable_step.json").write_text(strict_json(
         {"inputs": plan.inputs, "stable_means": definition, "margin": margin,
@@ -735,22 +763,26 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
         w.writeheader()
         w.writerows({k: "" if v is None or isinstance(v, float) and not math.isfinite(v)
                      else v for k, v in r.items()} for r in rows)
-    print(f"{'configuration':<44} {'max stable step [s]':>19} {'thresholds [s]':>14} "
-          f"{'x jacobi/zoh':>12} {'x monolithic':>12}   (max stable step: margin's root; "
-          "thresholds: the bisection's)")
+    print(f"{'configuration':<44} {'max stable step [s]':>19} {'verdicts [s]':>14} "
+          f"{'x jacobi/zoh':>12} {'x monolithic':>12}   (max stable step: margin's root, "
+          "or the largest stable run below an unstable one; verdicts: their bisection's)")
     for r in rows:
         gain, vs_mono = r["stable_step_vs_jacobi_zoh"], r["stable_step_vs_monolithic"]
         print(f"{r['configuration']:<44} {r['max_stable_step_text']:>19} "
               f"{r['threshold_verdict'][:14]:>14} "
               f"{'-' if gain is None else format(gain, '.3f'):>12} "
               f"{'-' if vs_mono is None else format(vs_mono, '.3f'):>12}")
+    for r in rows:
+        if r["limited_by"].startswith("the run at"):
+            print(f"  {r['configuration']}: {r['limited_by']}")
     if plan.margin_note:
         print(f"note: {plan.margin_note}")
     try:
         from .plots import plot_margins, plot_sweep
 
-        plot_sweep(all_rows, out, stable, _label, plan.config_of)
-        plot_margins(all_rows, out, _label, plan.config_of, margin_limit, MONOLITHIC)
+        plot_sweep(all_rows, out, stable, _label, plan.config_of, margin_limit)
+        plot_margins(all_rows, out, _label, plan.config_of, margin_limit, MONOLITHIC,
+                     by_period=len(plan.controller_periods) > 1)
     except Exception as err:  # plots never cost the table
         print(f"plots not written: {err}", file=sys.stderr)
 
