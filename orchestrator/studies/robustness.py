@@ -37,7 +37,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import ScenarioError
-from .robustness_options import Criterion, Vary, meets
+from ..verdict import Thresholds
+from .robustness_options import Criterion, Vary, limited_by, meets
 from .robustness_table import AXES, METRICS, StudyTable
 from .runner import Progress, execute
 
@@ -150,6 +151,10 @@ def run_one(spec: dict) -> dict:
         row.update({k: m.get(k) for k in METRICS})
         row["status"] = "ok" if m["completed"] else "failed"
         row["error"] = "" if m["completed"] else m["stop_reason"]
+        if m["completed"] and spec.get("margin", True):  # the verdict's margin, as run's
+            from .sweep import margin_of_run
+
+            row.update(margin_of_run(sc))
     except Exception as err:  # a run that cannot even start is a row too
         row.update(status="error", error=f"{type(err).__name__}: {err}")
     finally:
@@ -204,7 +209,7 @@ class Study:
         self.table.expect(specs)
         client = self.client.get() if isinstance(self.client, LazyClient) else self.client
         try:
-            self.ran += len(execute(client, run_one, specs, self.table, bar))
+            self.ran += len(execute(client, run_one, specs, self.table, bar, Thresholds()))
         finally:  # stopped by a signal too: the bar's line closed before robocosim's
             if bar:
                 bar.close()
@@ -274,8 +279,12 @@ class Study:
                 kind, margin = "not_monotone", f"n/a: {note}"
         if errors and not note:
             note = f"{len(errors)} run(s) did not start: {errors[0][:120]}"
+        # what limited the margin: the first condition failing at the smallest failing
+        # value (the criterion's metric, or stability), and the value there
+        limit = (limited_by(self.row(runs[hi]), self.plan.criteria) if hi is not None
+                 else f"nothing up to {v.hi:g}: the range's end")
         out.update(margin=margin, kind=kind, largest_passing=lo, smallest_failing=hi,
-                   runs=len(runs), note=note)
+                   limited_by=limit, runs=len(runs), note=note)
         return out
 
     # -- Monte Carlo ------------------------------------------------------------------

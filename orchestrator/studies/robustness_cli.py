@@ -47,7 +47,11 @@ def add_parser(sub, common) -> None:
     p.add_argument("--criterion", action="append", metavar="METRIC<=VALUE",
                    help="what a run must meet: METRIC<=VALUE or METRIC>=VALUE, METRIC one "
                         "of metrics.json's (e.g. max_task_error_mm<=20); repeatable: all "
-                        "must hold; a run must also complete")
+                        "must hold; a run must also complete and be judged stable")
+    p.add_argument("--criterion-ignores-stability", action="store_true",
+                   help="a run meets the criterion without being judged stable (by default "
+                        "'stable', the verdict of orchestrator/verdict.py, is part of every "
+                        "criterion; the report names this option when given)")
     p.add_argument("--samples", type=option_int,
                    help="Monte Carlo: this many draws of every --vary (needs --seed)")
     p.add_argument("--seed", type=option_int, help="seed of the draws (numpy PCG64)")
@@ -111,6 +115,7 @@ def plan_from_args(args):
     from .robustness import MAX_RUNS, RobustnessPlan, count_runs
     from .robustness_options import (
         CRITERION_METRICS,
+        STABLE,
         check_margin_tol,
         check_names,
         check_samples,
@@ -127,6 +132,8 @@ def plan_from_args(args):
         raise ScenarioError("--criterion: give what a run must meet, e.g. "
                             "--criterion \"max_task_error_mm<=20\"")
     criteria = list(dict.fromkeys(parse_criterion(c) for c in args.criterion))
+    if not args.criterion_ignores_stability:  # no margin certifies an unstable loop
+        criteria.append(STABLE)
     front = parse_front(args.front)
     check_samples(args.samples, args.seed)
     check_margin_tol(args.margin_tol)
@@ -159,6 +166,12 @@ def plan_from_args(args):
     check_times(plan, scenario)
     _check_measurable(plan, scenario)
     notes = check_combinations(plan, scenario)
+    stop = scenario.stop_time if plan.stop_time is None else plan.stop_time
+    if STABLE in plan.criteria and stop - scenario.start_time <= 0.05:
+        notes.append(f"runs of {stop - scenario.start_time:g} s: the verdict judges a run "
+                     "with motor currents after the first 50 ms, so none of those meets "
+                     "the criterion 'stable' (a longer --stop-time, or "
+                     "--criterion-ignores-stability)")
     check_names(scenario, varies, front, plan.controllers, plan.step_sizes)
     notes += _period_notes(plan, scenario)
     n = count_runs(plan)

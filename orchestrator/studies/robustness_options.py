@@ -58,6 +58,44 @@ class Criterion:
         return v <= self.value if self.op == "<=" else v >= self.value
 
 
+@dataclass(frozen=True)
+class StableCriterion:
+    """The run is judged stable by the one verdict (orchestrator/verdict.py: the
+    thresholds, then its margin): part of every study's criterion unless
+    --criterion-ignores-stability, so that no margin certifies an unstable loop."""
+
+    metric: str = "stable"
+
+    def text(self) -> str:
+        return "stable"
+
+    def __call__(self, row: dict) -> bool:
+        from ..verdict import judge
+
+        return judge(row).stable is True
+
+
+STABLE = StableCriterion()
+
+
+def limited_by(row: dict, criteria) -> str:
+    """The first condition a run fails, with its value there: "stable: |u| 1.2e+04 V >
+    200 V", "max_task_error_mm=23.1 > 20"; "" when it meets them all."""
+    from ..verdict import judge
+
+    if row.get("status") != "ok":
+        return f"completed: {row.get('error') or 'did not complete'}"
+    for c in criteria:
+        if c(row):
+            continue
+        if isinstance(c, StableCriterion):
+            return f"stable: {judge(row).reason}"
+        v = _number(row.get(c.metric))
+        shown = "not measured" if v is None else f"{v:.4g}"
+        return f"{c.metric}={shown}, not {c.op} {c.value:g}"
+    return ""
+
+
 def meets(row: dict, criteria) -> bool:
     """Every criterion holds."""
     return all(c(row) for c in criteria)

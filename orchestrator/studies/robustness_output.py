@@ -32,8 +32,13 @@ def write_outputs(plan, out: Path, result: dict) -> list[Path]:
         "study": "robustness", "scenario": str(scenario.resolve()),
         "scenario_text": scenario.read_text(encoding="utf-8"), "inputs": plan.inputs,
         "criterion": [c.text() for c in plan.criteria],
-        "criterion_means": "the run completed, and every criterion's metric was measured, "
-                           "is finite and holds",
+        "criterion_means": "the run completed, every criterion's metric was measured, "
+                           "is finite and holds" + (
+                               ", and the run is judged stable (orchestrator/verdict.py)"
+                               if "stable" in [c.text() for c in plan.criteria] else
+                               "; stability is NOT required (--criterion-ignores-stability)"),
+        "criterion_ignores_stability": "stable" not in [c.text() for c in plan.criteria],
+        "stop_time_as_run": _stop_time(plan),
         "vary": [{"name": v.name, "lo": v.lo, "hi": v.hi} for v in plan.varies],
         "margin_tol_of_range": plan.margin_tol,
         "margin_means": "the largest value in [LO, HI] meeting the criterion, the other "
@@ -77,6 +82,13 @@ def write_outputs(plan, out: Path, result: dict) -> list[Path]:
     return files
 
 
+def _stop_time(plan) -> float:
+    from ..scenario import load_scenario
+
+    return plan.stop_time if plan.stop_time is not None else \
+        load_scenario(plan.scenario).stop_time
+
+
 def _print_margins(rows, criteria) -> None:
     print(f"margins (largest value meeting {criteria}):")
     print(f"{'step [s]':>10} {'alg/coupling':<20} {'controller':<22} {'period [s]':>10} "
@@ -84,7 +96,8 @@ def _print_margins(rows, criteria) -> None:
     for r in rows:
         print(f"{r['step_size']:>10.4g} {r['algorithm'] + '/' + r['coupling']:<20} "
               f"{r['controller'] or '-':<22} {r['controller_period']:>10.4g} "
-              f"{r['parameter']:<28} {r['margin']:>12}  {r['note']}")
+              f"{r['parameter']:<28} {r['margin']:>12}  limited by {r['limited_by']}"
+              + (f"; {r['note']}" if r['note'] else ""))
 
 
 def _digests(scenario: Path) -> dict:

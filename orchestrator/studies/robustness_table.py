@@ -17,7 +17,9 @@ AXES = ("step_size", "algorithm", "coupling", "controller", "controller_period",
         "repeat", "phase")
 METRICS = (*CRITERION_METRICS, "completed", "stop_reason", "stop_time_reached_s", "steps",
            "wall_time_s")
-COLUMNS = ("run_key", "inputs", "status", "error", *AXES, *METRICS, "worker")
+#: the one verdict (orchestrator/verdict.py) and the stability margin it reads
+VERDICT = ("stable", "stability_reason", "stability_margin", "margin_at", "margin_error")
+COLUMNS = ("run_key", "inputs", "status", *VERDICT, "error", *AXES, *METRICS, "worker")
 
 
 class StudyTable(RunTable):
