@@ -66,11 +66,53 @@ def plot_task_error(r, path, title=""):
 
 
 def plot_joint_error(r, path, title=""):
-    """|q_d - q| [mrad] against time (Fig. 5)."""
-    fig, ax = _plt().subplots(figsize=(7, 3.5))
+    """|q_hat_d - q| [mrad] against time (Fig. 5): against the controller's joint
+    reference q_hat_d (eq. 33, the inverse kinematics of the controller's model of the arm),
+    which is the true arm's q_d only when the model is exact (Simulation 2's model arm is
+    1.1 times longer: its q_hat_d is not where the true arm should be)."""
+    fig, ax = _plt().subplots(figsize=(7, 3.6))
     ax.plot(r["time"], 1e3 * np.hypot(r["q1_d"] - r["q1"], r["q2_d"] - r["q2"]), "C1")
-    ax.set(xlabel="time [s]", ylabel="|q_d - q| [mrad]", title="Tracking error in joint space")
+    ax.set(xlabel="time [s]", ylabel="|q\u0302_d - q| [mrad]",
+           title="Joint error against the controller's reference q\u0302_d (eq. 33)")
+    ax.text(0.01, 0.97, "q\u0302_d: inverse kinematics of the controller's model arm; with "
+            "imperfect kinematics\nit is not the true arm's q_d (the task error is the "
+            "true tracking error)", transform=ax.transAxes, va="top", fontsize=7,
+            color="#555")
     ax.grid(True, alpha=0.3)
+    return _save(fig, path, title)
+
+
+#: the start-up transient the zoomed panels leave out (the verdict's 50 ms)
+STARTUP_S = 0.05
+
+
+def _after_startup(r):
+    t = r["time"]
+    late = t >= t[0] + STARTUP_S
+    return late if late.sum() > 2 else np.ones(len(t), bool)
+
+
+def plot_voltages(r, path, title="", limit_V: float = 200.0):
+    """The commands u1, u2 (Figs. 6, 11): the whole run with the verdict's voltage
+    threshold, and below it the run after the start-up spike, scaled to what follows."""
+    fig, (top, low) = _plt().subplots(2, 1, figsize=(7, 5.6), sharex=True,
+                                      gridspec_kw={"height_ratios": [1, 1.4]})
+    late = _after_startup(r)
+    for n in ("u1", "u2"):
+        top.plot(r["time"], r[n], label=n)
+        low.plot(r["time"][late], r[n][late], label=n)
+    peak = max(float(np.nanmax(np.abs(r[n]))) for n in ("u1", "u2"))
+    for sign in (1, -1):
+        top.axhline(sign * limit_V, color="#d62728", ls="--", lw=1,
+                    label=f"\u00b1{limit_V:g} V: the verdict's threshold" if sign > 0
+                    else None)
+    top.set_ylim(-1.15 * max(peak, limit_V), 1.15 * max(peak, limit_V))
+    top.set(ylabel="voltage [V]", title="Control efforts: the whole run")
+    low.set(xlabel="time [s]", ylabel="voltage [V]",
+            title=f"after the first {STARTUP_S * 1e3:g} ms (the start-up spike left out)")
+    top.legend(fontsize=7, loc="upper right")
+    for ax in (top, low):
+        ax.grid(True, alpha=0.3)
     return _save(fig, path, title)
 
 
@@ -85,16 +127,38 @@ def plot_signals(r, path, names, ylabel, heading, title=""):
     return _save(fig, path, title)
 
 
-def plot_currents(r, path, title=""):
-    """Motor currents against the desired currents (Figs. 7, 12)."""
-    fig, ax = _plt().subplots(figsize=(7, 4))
+def plot_currents(r, path, title="", limit_A: float = 1.0):
+    """Motor currents against the desired currents (Figs. 7, 12); with the desired
+    currents, a second panel: |i - i_d| and the verdict's threshold after the first 50 ms."""
+    both = _has(r, "i1_d", "i2_d")
+    plt = _plt()
+    if both:
+        fig, (ax, err) = plt.subplots(2, 1, figsize=(7, 5.6), sharex=True)
+    else:
+        fig, ax = plt.subplots(figsize=(7, 4))
     for k, c in ((1, "C0"), (2, "C1")):
         ax.plot(r["time"], r[f"i{k}"], c, label=f"i{k}")
         if _has(r, f"i{k}_d"):
             ax.plot(r["time"], r[f"i{k}_d"], c + "--", label=f"i{k}_d")
-    ax.set(xlabel="time [s]", ylabel="current [A]", title="Tracking in the current loop")
-    ax.legend()
+    ax.set(ylabel="current [A]", title="Tracking in the current loop")
+    ax.legend(fontsize=7)
     ax.grid(True, alpha=0.3)
+    if not both:
+        ax.set_xlabel("time [s]")
+        return _save(fig, path, title)
+    t = r["time"]
+    e = np.hypot(r["i1"] - r["i1_d"], r["i2"] - r["i2_d"])
+    err.plot(t, e, "C2", label="|i - i_d|")
+    err.axvspan(t[0], t[0] + STARTUP_S, color="#eeeeee",
+                label=f"first {STARTUP_S * 1e3:g} ms: not judged")
+    err.plot([t[0] + STARTUP_S, t[-1]], [limit_A, limit_A], color="#d62728", ls="--", lw=1,
+             label=f"{limit_A:g} A: the verdict's threshold")
+    late = _after_startup(r)
+    top = max(float(np.nanmax(e[late])) if late.any() else 0.0, limit_A)
+    err.set_ylim(0, 1.3 * top)
+    err.set(xlabel="time [s]", ylabel="|i - i_d| [A]")
+    err.legend(fontsize=7, loc="upper right")
+    err.grid(True, alpha=0.3)
     return _save(fig, path, title)
 
 
@@ -108,8 +172,7 @@ def plot_run(r: np.ndarray, out: Path, title: str = "") -> list[Path]:
     if _has(r, "q1", "q2", "q1_d", "q2_d"):
         files.append(plot_joint_error(r, out / "joint_error.png", title))
     if _has(r, "u1", "u2"):
-        files.append(plot_signals(r, out / "voltages.png", ("u1", "u2"), "voltage [V]",
-                                  "Control efforts", title))
+        files.append(plot_voltages(r, out / "voltages.png", title))
     if _has(r, "i1", "i2"):
         files.append(plot_currents(r, out / "currents.png", title))
     if _has(r, "tau1", "tau2") and not _has(r, "u1"):

@@ -160,7 +160,8 @@ def judge(m: dict, thresholds: Thresholds = Thresholds()) -> Verdict:
     if margin is not None:
         return Verdict(True, f"{met}; stability margin {_g(margin)} 1/s > 0",
                        "stability_margin", margin, 0.0)
-    note = margin_error.removeprefix(NOT_APPLICABLE) if margin_error else "not measured"
+    note = (margin_error.removeprefix(NOT_APPLICABLE).removeprefix(NOT_MEASURED + ": ")
+            if margin_error else "not measured")
     return Verdict(True, f"{met} (no stability margin: {note})")
 
 

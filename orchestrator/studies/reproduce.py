@@ -16,7 +16,7 @@ from ..execution import run_scenario
 from ..metrics import compute_metrics
 from ..observers import RunFilesWriter
 from ..outputs import write_csv
-from ..plots import plot_currents, plot_joint_error, plot_path, plot_signals, plot_task_error
+from ..plots import plot_currents, plot_joint_error, plot_path, plot_task_error, plot_voltages
 from ..scenario import load_scenario
 from .reference import cosim_error_mm, run_reference
 from .sweep import strict_json
@@ -77,7 +77,7 @@ def _figure(n, kind, r, path, caption):
     if kind == "joint_error":
         return plot_joint_error(r, path, title)
     if kind == "voltages":
-        return plot_signals(r, path, ("u1", "u2"), "voltage [V]", "Control efforts", title)
+        return plot_voltages(r, path, title)
     return plot_currents(r, path, title)
 
 
