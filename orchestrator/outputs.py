@@ -140,6 +140,9 @@ def write_run_files(result, output_dir, plots: bool = True, metadata: dict | Non
         result.completed = False
         result.stop_reason = f"{files[0]}: not written: {failed[0].strerror or failed[0]}"
     metrics = compute_metrics(result)
+    from .verdict import judge  # the thresholds' verdict; `run` adds the margin and rejudges
+
+    metrics.update(judge(metrics).as_dict())
     attempt(write_json, files[1], metrics)
     meta = {**(metadata or {}), **run_metadata(result.scenario, result=result)}
     attempt(write_json, files[2], meta)

@@ -5,6 +5,7 @@ import base64
 import re
 import shutil
 import subprocess
+from html.parser import HTMLParser
 
 import numpy as np
 import pytest
@@ -34,7 +35,69 @@ def test_the_report_embeds_every_figure_of_a_run_folder(fmus, tmp_path, capsys):
     assert "src='http" not in page and "src=\"http" not in page  # self-contained
     assert 'name = "sim2_task_space"' in page.replace("&quot;", '"')  # the scenario's text
     assert "metrics.json" in page and "max_task_error_mm" in page  # the provenance
-    assert "results.csv" in page and "the first 200 of 601 rows" in page
+    assert "results.csv" in page and "601 rows, 21 shown evenly spaced" in page  # no dump
+    _check_structure(page)
+
+
+class _Outline(HTMLParser):
+    """The page's h2 ids in order, its tables' column counts, the summary's cells."""
+
+    def __init__(self):
+        super().__init__()
+        self.h2, self.columns, self.summary, self._table, self._cell = [], [], [], [], None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "h2":
+            self.h2.append(a.get("id"))
+        elif tag == "table":
+            self._table.append([a.get("id"), 0, 0])
+        elif tag == "tr" and self._table:
+            self._table[-1][2] = 0
+        elif tag in ("td", "th") and self._table:
+            self._table[-1][2] += 1
+            self._table[-1][1] = max(self._table[-1][1], self._table[-1][2])
+            self._cell = [] if self._table[-1][0] == "summary" else None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self.summary.append("".join(self._cell).strip())
+            self._cell = None
+        elif tag == "table" and self._table:
+            self.columns.append(self._table.pop()[1])
+
+
+def _check_structure(page: str) -> _Outline:
+    """What ran, the summary with its verdict, Reading it, the figures, the details, in
+    that order; every table at most MAX_TABLE_COLUMNS wide; numbers without float
+    artefacts."""
+    from robocosim.orchestrator.report import MAX_TABLE_COLUMNS
+
+    outline = _Outline()
+    outline.feed(page)
+    order = [h for h in outline.h2 if h]
+    assert order[:2] == ["what-ran", "summary-heading"] and order[-1] == "details", order
+    assert order.index("reading") < order.index("figures") < order.index("details")
+    assert outline.summary and max(outline.columns) <= MAX_TABLE_COLUMNS
+    text = re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]+", "", page)
+    assert not re.search(r">[^<]*\d\.\d{9,}[^<]*</td>", text)  # 0.0006000000000000001
+    return outline
+
+
+def test_a_run_report_leads_with_its_verdict(fmus, tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", str(SIM2), "--step-size", "2e-4", "--stop-time", "0.1",
+                 "--output-dir", str(out), "--no-margin"]) == 0
+    assert main(["report", str(out)]) == 0
+    page = (out / "report.html").read_text()
+    assert "<h1>run: sim2_task_space</h1>" in page  # the scenario, not the folder's name
+    cells = _check_structure(page).summary
+    assert cells[cells.index("verdict") + 1] == "UNSTABLE"
+    assert cells[cells.index("why") + 1].startswith("|i - i_d| after 50 ms")
 
 
 def test_every_text_in_the_page_is_escaped(tmp_path):
@@ -85,6 +148,28 @@ def test_the_page_shows_its_figures_in_a_real_browser(tmp_path):
     assert rows.max() < brows.min()  # in the folder's order, one below the other
 
 
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium not on PATH (Debian: apt-get install "
+                                             "chromium): the page is not opened in a browser")
+def test_a_run_report_in_a_real_browser_shows_its_summary_and_fits_the_page(fmus, tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", str(SIM2), "--stop-time", "0.1", "--output-dir", str(out),
+                 "--no-margin"]) == 0
+    assert main(["report", str(out)]) == 0
+    uri = (out / "report.html").as_uri()
+    flags = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+             "--window-size=1000,1400"]
+    dom = subprocess.run([*flags, "--dump-dom", uri], check=True, capture_output=True,
+                         text=True, timeout=120).stdout
+    assert "id=\"summary\"" in dom and ">verdict<" in dom and ">stable<" in dom
+    shot = tmp_path / "shot.png"
+    subprocess.run([*flags, f"--screenshot={shot}", uri], check=True, capture_output=True,
+                   timeout=120)
+    import matplotlib.image
+
+    pixels = matplotlib.image.imread(shot)[..., :3]
+    assert pixels.shape[1] == 1000 and (pixels < 0.5).any()  # drawn, with text on it
+
+
 def test_a_sweep_writes_its_report_with_its_figures(fmus, tmp_path, capsys):
     from robocosim.orchestrator.studies.runner import make_client
 
@@ -98,6 +183,11 @@ def test_a_sweep_writes_its_report_with_its_figures(fmus, tmp_path, capsys):
         client.close()
         local.close()
     page = (out / "report.html").read_text()
-    assert page.startswith("<!DOCTYPE html>") and "sweep: sweep" in page
+    assert page.startswith("<!DOCTYPE html>") and "<h1>sweep: sim2_task_space</h1>" in page
+    cells = _check_structure(page).summary
+    assert "jacobi/zoh" in cells and "limited by" in cells
+    # the folder records the scenario as run: the report needs no --scenario
+    assert 'name = "sim2_task_space"' in page.replace("&quot;", '"')
+    assert "stop time</th><td class='text'>0.06" in page
     assert sorted(_embedded_images(page)) == sorted(p.read_bytes() for p in out.glob("*.png"))
     assert "max_stable_step.csv" in page and "runs.csv" in page

@@ -713,6 +713,31 @@ def _headline(b: dict, hs, hu, rows, stable, steps):
     return None, _margin_text(b, steps), why
 
 
+def _as_run(plan) -> dict:
+    """The scenario as the sweep ran it: its file's text, and what the sweep set over it
+    (so that `robocosim report DIR` needs nothing else)."""
+    from ..scenario import load_scenario
+    from ..system import read_system
+
+    path = Path(plan.scenario)
+    sc = load_scenario(path)
+    try:
+        fmus = {k: str(v) for k, v in {**read_system(sc.system).components,
+                                        **sc.replace}.items()}
+    except Exception as err:  # said, not fatal: the table is written all the same
+        fmus = {"?": f"not read: {err}"}
+    return {"study": "sweep", "scenario": str(path.resolve()),
+            "scenario_text": path.read_text(encoding="utf-8"),
+            "as_run": {"name": sc.name, "system": str(sc.system), "fmus": fmus,
+                       "stop_time": plan.stop_time if plan.stop_time is not None
+                       else sc.stop_time,
+                       "step_sizes": plan.step_sizes, "algorithms": plan.algorithms,
+                       "couplings": plan.couplings,
+                       "controllers": [c or sc.controller or "" for c in plan.controllers],
+                       "controller_periods": plan.controller_periods or "every step",
+                       "params": plan.params, "reference": plan.reference}}
+
+
 def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, tol):
     """max_stable_step.json/.csv, the table on stdout and the plots, from this plan's rows."""
     step = min(plan.step_sizes)
@@ -756,7 +781,8 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
                   "verdict": "orchestrator/verdict.py: the thresholds, then the margin"}
     margin = plan.margin.as_dict() if isinstance(plan.margin, MarginSettings) else None
     (out / "max_stable_step.json").write_text(strict_json(
-        {"inputs": plan.inputs, "stable_means": definition, "margin": margin,
+        {**_as_run(plan), "inputs": plan.inputs, "stable_means": definition,
+         "margin": margin,
          "margin_note": plan.margin_note or None, "configurations": rows}))
     with (out / "max_stable_step.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["configuration"])
