@@ -339,35 +339,41 @@ def format_rows(table) -> bytes:
     return text
 
 
+#: the bar's line: percent, steps (or runs), wall time, ETA and rate (tqdm's fields)
+BAR_FORMAT = ("{desc}{percentage:5.1f}%|{bar:20}| {n_fmt}/{total_fmt}{unit} "
+              "[{elapsed} wall, ETA {remaining}, {rate_fmt}]{postfix}")
+
+
 class ProgressBar(Observer):
-    """A one-line progress bar on stderr, redrawn at most every 0.2 s."""
+    """A one-line progress bar on stderr (tqdm): percent, steps, wall time, ETA, rate and
+    the simulated time, redrawn at most every 0.2 s."""
 
     every_step = False  # it redraws now and then: the compiled loops keep running
 
     def __init__(self, stream=None, width: int = 30):
         self.stream = stream or sys.stderr
         self.width = width
+        self.bar = None
 
     def simulation_initialized(self, execution, n_steps):
-        self.n, self.t_last, self.start = max(n_steps, 1), 0.0, time.perf_counter()
-        self.every, self.k_last = max(1, n_steps // 200), -n_steps  # the clock every n/200
+        from tqdm import tqdm
+
+        self.n, self.k_last = max(n_steps, 1), 0
+        self.bar = tqdm(total=self.n, file=self.stream, unit=" steps", mininterval=0.2,
+                        bar_format=BAR_FORMAT, dynamic_ncols=False, ncols=110,
+                        leave=True, ascii=" #")
 
     def step_complete(self, k, t):
-        if k - self.k_last < self.every and k < self.n:
+        if self.bar is None or k <= self.k_last:
             return
+        self.bar.set_postfix_str(f"t = {t:.4f} s", refresh=False)
+        self.bar.update(k - self.k_last)
         self.k_last = k
-        now = time.perf_counter()
-        if now - self.t_last < 0.2 and k < self.n:
-            return
-        self.t_last = now
-        done = int(self.width * k / self.n)
-        self.stream.write(f"\r[{'#' * done}{'.' * (self.width - done)}] "
-                          f"{100 * k / self.n:5.1f}%  t = {t:.4f} s")
-        self.stream.flush()
 
     def simulation_ended(self, result):
-        self.stream.write("\n")
-        self.stream.flush()
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 class RunFilesWriter(Observer):

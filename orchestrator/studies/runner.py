@@ -12,19 +12,28 @@ from .table import AXES
 
 
 class Progress:
-    def __init__(self, total: int, stream=None):
+    """The runs of a study on one tqdm line: finished of total, failed, wall time, ETA,
+    rate."""
+
+    def __init__(self, total: int, stream=None, what: str = "runs"):
+        from tqdm import tqdm
+
+        from ..observers import BAR_FORMAT
+
         self.total, self.done, self.failed = total, 0, 0
         self.stream = stream or sys.stderr
+        self.bar = tqdm(total=total, file=self.stream, unit=f" {what}", desc=f"{what}: ",
+                        bar_format=BAR_FORMAT, ncols=110, ascii=" #", mininterval=0.2)
 
     def update(self, row: dict):
         self.done += 1
         self.failed += row["status"] != "ok"
-        failed = f" ({self.failed} failed)" if self.failed else ""
-        self.stream.write(f"\rruns: {self.done} of {self.total} finished{failed}   ")
-        self.stream.flush()
+        if self.failed:
+            self.bar.set_postfix_str(f"{self.failed} failed", refresh=False)
+        self.bar.update(1)
 
     def close(self):
-        self.stream.write("\n")
+        self.bar.close()
         if self.failed:  # a failed run is a row, not an error: said once, at the end
             self.stream.write(f"robocosim: {self.failed} of {self.done} runs failed; their "
                               "rows in runs.csv say why (status, error)\n")
