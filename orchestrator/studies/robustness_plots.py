@@ -52,6 +52,17 @@ def plot_margins(rows: list[dict], varies, criteria_text: str, follow: bool, out
             if lo:
                 ax.semilogx(lo, [v.lo] * len(lo), "v", color=colour, markersize=10,
                             label=f"{label}: < LO")
+        for r in mine:  # what limited each margin: stability (red) or the metric
+            why = str(r.get("limited_by") or "")
+            y = {"below_lo": v.lo, "at_least_hi": v.hi}.get(r["kind"], r["largest_passing"])
+            if y is None or not why or why.startswith("nothing"):
+                continue
+            where = " at LO" if r["kind"] == "below_lo" else " above"
+            ax.annotate(("unstable" if why.startswith("stable") else
+                         why.split(",")[0].split("=")[0] + " fails") + where,
+                        (r["step_size"], y), textcoords="offset points", xytext=(0, 9),
+                        ha="center", fontsize=7,
+                        color="#d62728" if why.startswith("stable") else "0.3")
         ax.axhline(v.lo, color="0.6", ls=":", lw=1)
         ax.axhline(v.hi, color="0.6", ls=":", lw=1)
         ax.set(xlabel="communication step [s]", ylabel=f"margin of {v.name}",
