@@ -1,4 +1,4 @@
-"""The one stability verdict (orchestrator/verdict.py): its rules on numbers written by
+"""The one stability verdict (orchestrator/outputs/verdict.py): its rules on numbers written by
 hand, then a run, a sweep, a robustness study and the sweep's pictures judging the same
 runs alike."""
 
@@ -7,7 +7,7 @@ import json
 
 import pytest
 from conftest import SCENARIOS
-from robocosim.orchestrator.verdict import Thresholds, judge
+from robocosim.orchestrator.outputs.verdict import Thresholds, judge
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
 #: Simulation 2 at 0.1 ms as the paper runs it (metrics.json after 2 s, rounded)
@@ -83,7 +83,8 @@ def _rows(path):
 
 
 def test_run_sweep_headline_and_map_agree_on_the_same_runs(sweep_folder, tmp_path, capsys):
-    from robocosim.orchestrator.cli import EXIT_UNSTABLE, main
+    from robocosim.orchestrator.cli.common import EXIT_UNSTABLE
+    from robocosim.orchestrator.cli.main import main
     from robocosim.orchestrator.studies import plots
 
     grid = {float(r["step_size"]): r for r in _rows(sweep_folder / "runs.csv")

@@ -1,7 +1,7 @@
 """Plots of a sweep: metrics against the step (log-log, unstable runs marked, thresholds
 drawn), the stability map on the real step axis, the margin against the step.
 
-Every picture reads the one verdict (orchestrator/verdict.py, through `stable.judge`) and
+Every picture reads the one verdict (orchestrator/outputs/verdict.py, through `stable.judge`) and
 the headline maximum stable step of write_summary (`limits`), so a cell, a point and the
 table never disagree.
 """
@@ -108,7 +108,7 @@ def plot_stability_map(rows, out, stable, label, config_of, configs, limits):
                           "headline of max_stable_step.csv)"))
     ax.legend(handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.25),
               ncol=2, frameon=False)
-    ax.set_title("Verdict of every run (orchestrator/verdict.py)", fontsize=10)
+    ax.set_title("Verdict of every run (orchestrator/outputs/verdict.py)", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / "stability_map.png", dpi=110)
     plt.close(fig)

@@ -15,15 +15,12 @@ import re
 from dataclasses import dataclass
 from types import SimpleNamespace
 
-from ..errors import ScenarioError
-from ..typed_text import is_decimal
+from ..common.errors import ScenarioError
+from ..common.typed_text import is_decimal
+from ..outputs.study_table import CRITERION_METRICS
 
 #: the metrics a criterion may name: what metrics.compute_metrics measures of a run's
 #: signals (bookkeeping such as steps or wall time is no criterion)
-CRITERION_METRICS = (
-    "max_task_error_mm", "min_task_error_mm", "rms_task_error_mm", "final_task_error_mm",
-    "rms_task_error_first_half_mm", "rms_task_error_second_half_mm", "max_joint_error_mrad",
-    "max_voltage_V", "max_current_A", "max_current_error_A", "max_current_error_after_50ms_A")
 MAX_SAMPLES = 10_000
 MIN_MARGIN_TOL, MAX_MARGIN_TOL = 1e-4, 0.5
 
@@ -60,7 +57,7 @@ class Criterion:
 
 @dataclass(frozen=True)
 class StableCriterion:
-    """The run is judged stable by the one verdict (orchestrator/verdict.py: the
+    """The run is judged stable by the one verdict (orchestrator/outputs/verdict.py: the
     thresholds, then its margin): part of every study's criterion unless
     --criterion-ignores-stability, so that no margin certifies an unstable loop."""
 
@@ -70,7 +67,7 @@ class StableCriterion:
         return "stable"
 
     def __call__(self, row: dict) -> bool:
-        from ..verdict import judge
+        from ..outputs.verdict import judge
 
         return judge(row).stable is True
 
@@ -81,7 +78,7 @@ STABLE = StableCriterion()
 def limited_by(row: dict, criteria) -> str:
     """The first condition a run fails, with its value there: "stable: |u| 1.2e+04 V >
     200 V", "max_task_error_mm=23.1 > 20"; "" when it meets them all."""
-    from ..verdict import judge
+    from ..outputs.verdict import judge
 
     if row.get("status") != "ok":
         return f"completed: {row.get('error') or 'did not complete'}"

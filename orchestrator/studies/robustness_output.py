@@ -3,14 +3,13 @@ study.json (what was asked and of which inputs), the figures, and a table on std
 
 from __future__ import annotations
 
+import csv
 import sys
 from pathlib import Path
 
-from .robustness import write_csv
-
 
 def write_outputs(plan, out: Path, result: dict) -> list[Path]:
-    from ..provenance import package_versions
+    from ..common.provenance import package_versions
     from .sweep import strict_json
 
     files = []
@@ -34,7 +33,7 @@ def write_outputs(plan, out: Path, result: dict) -> list[Path]:
         "criterion": [c.text() for c in plan.criteria],
         "criterion_means": "the run completed, every criterion's metric was measured, "
                            "is finite and holds" + (
-                               ", and the run is judged stable (orchestrator/verdict.py)"
+                               ", and the run is judged stable (orchestrator/outputs/verdict.py)"
                                if "stable" in [c.text() for c in plan.criteria] else
                                "; stability is NOT required (--criterion-ignores-stability)"),
         "criterion_ignores_stability": "stable" not in [c.text() for c in plan.criteria],
@@ -83,7 +82,7 @@ def write_outputs(plan, out: Path, result: dict) -> list[Path]:
 
 
 def _stop_time(plan) -> float:
-    from ..scenario import load_scenario
+    from ..system.scenario import load_scenario
 
     return plan.stop_time if plan.stop_time is not None else \
         load_scenario(plan.scenario).stop_time
@@ -103,10 +102,22 @@ def _print_margins(rows, criteria) -> None:
 def _digests(scenario: Path) -> dict:
     """The inputs' digests (scenario, system, every FMU after [replace]) as run.json has
     them: what the study's `inputs` digest is made of."""
-    from ..provenance import digests
-    from ..scenario import load_scenario
-    from ..system import read_system
+    from ..common.provenance import digests
+    from ..system.scenario import load_scenario
+    from ..system.ssd import read_system
 
     sc = load_scenario(scenario)
     system = read_system(sc.system)
     return digests(sc.path, sc.system, {**system.components, **sc.replace})
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """A table, non-finite numbers written as inf/-inf (never an empty cell that could
+    read as "not measured"), None as an empty cell."""
+    names = list(dict.fromkeys(k for r in rows for k in r)) or ["none"]
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=names)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if v is None else repr(v) if isinstance(v, float) else v)
+                        for k, v in r.items()})

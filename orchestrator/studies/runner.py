@@ -7,8 +7,8 @@ from __future__ import annotations
 import os
 import sys
 
-from ..errors import ScenarioError
-from .table import AXES
+from ..common.errors import ScenarioError
+from ..outputs.run_table import AXES
 
 
 class Progress:
@@ -18,7 +18,7 @@ class Progress:
     def __init__(self, total: int, stream=None, what: str = "runs"):
         from tqdm import tqdm
 
-        from ..observers import BAR_FORMAT
+        from ..core.observers import BAR_FORMAT
 
         self.total, self.done, self.failed = total, 0, 0
         self.stream = stream or sys.stderr
@@ -106,7 +106,7 @@ def execute(client, task, specs, table, progress: Progress | None = None, judge=
             row = {k: spec.get(k) for k in AXES}
             row.update(run_key=spec["run_key"], inputs=spec["inputs"], status="error",
                        error=f"engine: {type(err).__name__}: {err}")
-        if judge is not None:  # the one verdict (orchestrator/verdict.py), and why
+        if judge is not None:  # the one verdict (orchestrator/outputs/verdict.py), and why
             verdict = judge.judge(row)
             row["stable"], row["stability_reason"] = verdict.stable, verdict.reason
         table.add(row)

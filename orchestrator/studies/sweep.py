@@ -45,32 +45,23 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import ScenarioError
-from ..typed_text import decimal_value, is_decimal
-from ..verdict import NOT_APPLICABLE, Thresholds
-from .checks import check_bisect_tol, check_plan, runnable
+from ..common.errors import ScenarioError
+from ..common.typed_text import decimal_value, is_decimal
+from ..outputs.run_table import AXES, COLUMNS, MARGIN, METRICS, RunTable
+from ..outputs.verdict import NOT_APPLICABLE, Thresholds
+from .checks import check_bisect_tol, check_plan, period_fits, runnable
 from .margin import MarginSettings
 from .runner import Progress, execute, make_client
-from .table import AXES, COLUMNS, MARGIN, METRICS, RunTable
+from .specs import MONOLITHIC, config_label, config_of, scenario_of
 
 #: bisection rounds at most (from a bracket of 10x to 1e-5 takes 22)
 MAX_BISECT_ROUNDS = 40
 #: rounds of the margin's root at most (secant rounds: a few suffice)
 MAX_ROOT_ROUNDS = 20
-#: the monolithic reference as a configuration: (algorithm, coupling)
-MONOLITHIC = ("monolithic", "controller-period")
-
-
-def period_fits(h: float, period: float) -> bool:
-    """A controller period the step divides into a whole number >= 1 of steps (as
-    Scenario.controller_decimation requires)."""
-    ratio = period / h
-    n = round(ratio)
-    return n >= 1 and abs(ratio - n) <= 1e-9 * max(1.0, ratio)
 
 
 #: the thresholds of a stable run; the verdict itself (thresholds, then the margin) is
-#: orchestrator/verdict.py's, the one every run, study, report and picture reads
+#: orchestrator/outputs/verdict.py's, the one every run, study, report and picture reads
 Stability = Thresholds
 DEFAULT_STABILITY = Thresholds()
 
@@ -78,9 +69,9 @@ DEFAULT_STABILITY = Thresholds()
 def input_digest(scenario_path) -> str:
     """One digest of what a run reads: the scenario file, the system, every FMU it uses
     (after the scenario's [replace]; by content, not by path) and robocosim's version."""
-    from ..provenance import digest_of, digests, file_digest
-    from ..scenario import load_scenario
-    from ..system import read_system
+    from ..common.provenance import digest_of, digests, file_digest
+    from ..system.scenario import load_scenario
+    from ..system.ssd import read_system
 
     sc = load_scenario(scenario_path)
     system = read_system(sc.system)  # an .ssp's FMUs live while `system` does
@@ -115,7 +106,7 @@ def code_digest() -> str:
 def _ssp_files(system: Path) -> dict:
     """Digests of the SSP files beside an unpacked SSD (parameter values .ssv, mappings
     .ssm, ...), which its bindings may read; an .ssp archive's digest already holds them."""
-    from ..provenance import file_digest
+    from ..common.provenance import file_digest
 
     folder = system if system.is_dir() else system.parent
     if system.suffix.lower() == ".ssp" or not folder.is_dir():
@@ -132,38 +123,6 @@ def run_key(spec: dict) -> str:
                                  "controller_period", "margin")}
     body["margin_only"] = spec["phase"] == "root"
     return hashlib.sha1(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def config_of(row: dict, by_period: bool = False) -> tuple:
-    """What a configuration is: everything but the step and the repeat; with a controller
-    period axis (`by_period`), the period too (the monolithic reference spans periods)."""
-    period = ""
-    if by_period and (row["algorithm"], row["coupling"]) != MONOLITHIC:
-        period = float(row["controller_period"])
-    return (row["algorithm"], row["coupling"], row["controller"], period, row["params"])
-
-
-def scenario_of(spec: dict):
-    """The scenario of a run's spec (a sweep's or a study's row): every axis and value
-    applied, checked; loaded once a worker (worker_cache)."""
-    from . import worker_cache
-
-    sc = worker_cache.scenario(spec["scenario"], spec["inputs"])  # loaded once a worker
-    sc.step_size = spec["step_size"]
-    sc.controller_period = spec["controller_period"]
-    if (spec["algorithm"], spec["coupling"]) != MONOLITHIC:
-        sc.algorithm, sc.coupling = spec["algorithm"], spec["coupling"]
-    if spec.get("stop_time") is not None:
-        sc.stop_time = spec["stop_time"]
-    if spec["controller"] and spec["controller"] != sc.controller:
-        sc.controller, sc.controller_parameters = spec["controller"], {}
-    for name, value in json.loads(spec["params"]).items():
-        if name.startswith("controller.") and sc.controller:  # else: an FMU's, as --set does
-            sc.controller_parameters[name.split(".", 1)[1]] = value
-        else:
-            sc.start_values[name] = value
-    sc.check()
-    return sc
 
 
 def _reference_metrics(sc, compute_metrics) -> dict:
@@ -192,8 +151,8 @@ def run_one(spec: dict) -> dict:
     margin alone."""
     import logging
 
-    from ..execution import run_scenario
-    from ..metrics import compute_metrics
+    from ..outputs.metrics import compute_metrics
+    from ..run.execution import run_scenario
     from . import worker_cache
 
     row = {k: spec.get(k) for k in AXES}
@@ -227,7 +186,7 @@ def run_one(spec: dict) -> dict:
 
 def _margin_of(sc, settings: dict | None, monolithic: bool) -> dict:
     """The MARGIN columns of a run: the margin and where, or why there is none."""
-    from ..errors import FmuError, SimulationError
+    from ..common.errors import FmuError, SimulationError
     from .margin import MarginUnavailable, cosim_margin, reference_margin
 
     if settings is None:
@@ -343,7 +302,7 @@ class SweepPlan:
         if self.inputs is None:
             self.inputs = input_digest(self.scenario)
         if self.margin == "auto":  # resolved once, the same way before and after prepare
-            from ..scenario import load_scenario
+            from ..system.scenario import load_scenario
 
             _resolve_margin(self, load_scenario(self.scenario))
         margin = self.margin.as_dict() if isinstance(self.margin, MarginSettings) else None
@@ -394,7 +353,7 @@ def prepare(plan: SweepPlan, output_dir: Path, bisect_tol: float | None = 0.1,
     tolerances, the margin's settings (resolved when "auto"), and the output folder (busy,
     or holding another kind of result: refused; unless this process holds its `lock`) with
     its runs.csv (torn rows dropped, a foreign header refused). Returns notes for the user."""
-    from ..scenario import load_scenario
+    from ..system.scenario import load_scenario
     from .checks import check_margin_tol
 
     check_bisect_tol(bisect_tol)
@@ -409,7 +368,7 @@ def prepare(plan: SweepPlan, output_dir: Path, bisect_tol: float | None = 0.1,
     _resolve_margin(plan, scenario)
     out = Path(output_dir)
     if lock is None:
-        from ..run_folder import check_study_folder
+        from ..outputs.run_folder import check_study_folder
 
         check_study_folder(out, "sweep")
     out.mkdir(parents=True, exist_ok=True)
@@ -635,14 +594,6 @@ def margin_roots(plan, table, client, tol, log) -> dict:
     return brackets
 
 
-def _label(cfg) -> str:
-    alg, cpl, ctl, period, par = cfg
-    params = json.loads(par) if par else {}
-    extra = "".join(f", {k}={v}" for k, v in params.items())
-    at = f", controller period {period:g} s" if period != "" else ""
-    return f"{alg}/{cpl}" + (f"/{ctl}" if ctl else "") + at + extra
-
-
 def _error_at(rows, cfg, h, config_of_row):
     vals = []
     for r in rows:
@@ -716,8 +667,8 @@ def _headline(b: dict, hs, hu, rows, stable, steps):
 def _as_run(plan) -> dict:
     """The scenario as the sweep ran it: its file's text, and what the sweep set over it
     (so that `robocosim report DIR` needs nothing else)."""
-    from ..scenario import load_scenario
-    from ..system import read_system
+    from ..system.scenario import load_scenario
+    from ..system.ssd import read_system
 
     path = Path(plan.scenario)
     sc = load_scenario(path)
@@ -749,7 +700,7 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
                           plan.step_sizes) for c in thresholds}
     margin_limit = {c: h[0] for c, h in heads.items()}  # what every ratio and plot reads
     rows = []
-    for c in sorted(thresholds, key=_label):
+    for c in sorted(thresholds, key=config_label):
         hs, hu = thresholds[c]
         b = roots.get(c, {"lo": None, "hi": None, "root": None, "m_lo": None, "m_hi": None,
                           "evaluations": 0})
@@ -766,7 +717,7 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
             verdict = (f"< {min(plan.step_sizes):g}" if hs is None else
                        (f">= {hs:g}" if hu is None else f"{hs:.4g}"))
         headline, text, limited_by = heads[c]
-        rows.append({"configuration": _label(c), "max_stable_step": headline,
+        rows.append({"configuration": config_label(c), "max_stable_step": headline,
                      "max_stable_step_text": text, "limited_by": limited_by,
                      "margin_root_s": b["root"],
                      "margin_bracket_low_s": b["lo"], "margin_at_low_per_s": b["m_lo"],
@@ -778,7 +729,7 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
                      "stable_step_vs_monolithic": vs_mono,
                      f"task_error_at_{step:g}s_vs_jacobi_zoh": error_ratio})
     definition = {"completed": True, **stable.as_dict(), "bisection_rel_tol": tol,
-                  "verdict": "orchestrator/verdict.py: the thresholds, then the margin"}
+                  "verdict": "orchestrator/outputs/verdict.py: the thresholds, then the margin"}
     margin = plan.margin.as_dict() if isinstance(plan.margin, MarginSettings) else None
     (out / "max_stable_step.json").write_text(strict_json(
         {**_as_run(plan), "inputs": plan.inputs, "stable_means": definition,
@@ -806,8 +757,8 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
     try:
         from .plots import plot_margins, plot_sweep
 
-        plot_sweep(all_rows, out, stable, _label, plan.config_of, margin_limit)
-        plot_margins(all_rows, out, _label, plan.config_of, margin_limit, MONOLITHIC,
+        plot_sweep(all_rows, out, stable, config_label, plan.config_of, margin_limit)
+        plot_margins(all_rows, out, config_label, plan.config_of, margin_limit, MONOLITHIC,
                      by_period=len(plan.controller_periods) > 1)
     except Exception as err:  # plots never cost the table
         print(f"plots not written: {err}", file=sys.stderr)
@@ -815,7 +766,7 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
 
 def parse_param_axis(items: list[str]) -> dict[str, list]:
     """``NAME=V1,V2,...`` per item; values as TOML reads them; a name once."""
-    from ..scenario import parse_value
+    from ..system.scenario import parse_value
 
     axes = {}
     for item in items or []:

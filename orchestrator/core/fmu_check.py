@@ -1,0 +1,141 @@
+"""Check an FMU file before anything of it is loaded.
+
+Refused, each with a one-line reason naming the file: a missing or corrupt
+file, a zip entry that would escape the extraction folder, a model
+description that does not parse, an FMI version other than 2.0 or 3.0, no
+co-simulation interface, no binary for this platform, a modelDescription.xml
+or an archive whose uncompressed size (as the zip declares it, so nothing is
+read) is beyond :data:`MAX_MODEL_DESCRIPTION_BYTES` or :data:`MAX_ARCHIVE_BYTES`.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from ..common.errors import FmuError
+
+SUPPORTED_FMI_VERSIONS = ("2.0", "3.0")
+MAX_MODEL_DESCRIPTION_BYTES = 64 << 20  # 64 MiB: parsed into memory, several times its size
+MAX_ARCHIVE_BYTES = 2 << 30  # 2 GiB uncompressed: extracted to a temporary folder
+
+
+def _platform_folder(fmi_version: str) -> str:
+    from fmpy import platform, platform_tuple
+
+    return platform_tuple if fmi_version.startswith("3") else platform
+
+
+def _mib(n: int) -> str:
+    return f"{n / (1 << 20):.4g} MiB"
+
+
+def _check_sizes(path: Path, infos) -> None:
+    """Refuse, from the sizes the zip declares, what would be too big to read or extract."""
+    total = sum(i.file_size for i in infos)
+    if total > MAX_ARCHIVE_BYTES:
+        raise FmuError(f"{path}: the FMU unpacks to {_mib(total)}, beyond the limit of "
+                       f"{_mib(MAX_ARCHIVE_BYTES)}; not extracted")
+    for i in infos:
+        if i.filename == "modelDescription.xml" and i.file_size > MAX_MODEL_DESCRIPTION_BYTES:
+            raise FmuError(f"{path}: modelDescription.xml is {_mib(i.file_size)}, beyond the "
+                           f"limit of {_mib(MAX_MODEL_DESCRIPTION_BYTES)}; not read")
+
+
+def _check_zip(path: Path) -> list[str]:
+    try:
+        with zipfile.ZipFile(path) as z:
+            infos = z.infolist()
+            _check_sizes(path, infos)
+            names = [i.filename for i in infos]
+            bad = z.testzip()
+    except (zipfile.BadZipFile, OSError) as err:
+        raise FmuError(f"{path}: not a valid FMU (zip) file: {err}") from None
+    if bad is not None:
+        raise FmuError(f"{path}: corrupt zip entry '{bad}'")
+    for name in names:
+        p = PurePosixPath(name.replace("\\", "/"))
+        if p.is_absolute() or ".." in p.parts or (p.parts and p.parts[0].endswith(":")):
+            raise FmuError(f"{path}: zip entry '{name}' would escape the extraction folder")
+    if "modelDescription.xml" not in names:
+        raise FmuError(f"{path}: no modelDescription.xml in the FMU")
+    return names
+
+
+def _declared_version(path: Path) -> str:
+    """fmiVersion of the model description, read before fmpy parses it."""
+    from xml.etree import ElementTree as ET
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            _check_sizes(path, z.infolist())  # open_slave calls this before check_fmu
+            root = ET.fromstring(z.read("modelDescription.xml"))
+    except KeyError:
+        raise FmuError(f"{path}: no modelDescription.xml in the FMU") from None
+    except (zipfile.BadZipFile, OSError) as err:
+        raise FmuError(f"{path}: not a valid FMU (zip) file: {err}") from None
+    except ET.ParseError as err:
+        raise FmuError(f"{path}: modelDescription.xml is not well-formed XML: {err}") from None
+    return root.get("fmiVersion", "?")
+
+
+#: sha256 of an FMU's bytes -> its checked model description: a run checks each FMU when
+#: it fits the system and again when it loads it. Keyed by content, never by name or time,
+#: so an FMU edited or rebuilt in between is checked afresh (the model descriptions are
+#: read, never changed, by robocosim).
+_CHECKED: dict[tuple, object] = {}
+
+
+def check_fmu(path) -> object:
+    """Return the fmpy ModelDescription of a usable co-simulation FMU, or raise FmuError."""
+    from ..common.provenance import file_digest
+
+    path = Path(path)
+    # the answer depends on the bytes and on the limits they are checked against
+    key = (file_digest(path), MAX_ARCHIVE_BYTES, MAX_MODEL_DESCRIPTION_BYTES) \
+        if path.is_file() else None
+    if key is not None and key in _CHECKED:
+        return _CHECKED[key]
+    md = _check_fmu(path)
+    if key is not None:
+        if len(_CHECKED) >= 64:
+            _CHECKED.clear()
+        _CHECKED[key] = md
+    return md
+
+
+def _check_fmu(path: Path) -> object:
+    from fmpy import read_model_description
+
+    if not path.exists():
+        from robocosim.fmus.build import why_not_built
+
+        why = why_not_built(path)  # e.g. a C FMU skipped for want of a compiler
+        raise FmuError(f"{path}: FMU file not found" + (f"; {why}" if why else ""))
+    if path.is_dir():
+        raise FmuError(f"{path}: is a folder, expected an .fmu file")
+    names = _check_zip(path)
+    version = _declared_version(path)
+    if version not in SUPPORTED_FMI_VERSIONS:
+        raise FmuError(f"{path}: FMI {version} is not supported here "
+                       f"(supported: {', '.join(SUPPORTED_FMI_VERSIONS)})")
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as err:  # fmpy raises plain Exceptions for parse errors
+        raise FmuError(f"{path}: model description cannot be read: {err}") from None
+    if md.coSimulation is None:
+        kinds = "Model Exchange" if md.modelExchange is not None else "no"
+        raise FmuError(f"{path}: has {kinds} interface but no Co-Simulation interface")
+    identifier = md.coSimulation.modelIdentifier
+    folder = _platform_folder(version)
+    if not any(n.startswith(f"binaries/{folder}/{identifier}.") for n in names):
+        found = sorted({n.split("/")[1] for n in names
+                        if n.startswith("binaries/") and n.count("/") >= 2})
+        if folder in found:  # the platform is there, the modelIdentifier's library is not
+            there = sorted(n.split("/", 2)[2] for n in names
+                           if n.startswith(f"binaries/{folder}/") and not n.endswith("/"))
+            raise FmuError(f"{path}: no binaries/{folder}/{identifier}.* for modelIdentifier "
+                           f"'{identifier}'; binaries/{folder}/ holds: {', '.join(there)}")
+        raise FmuError(f"{path}: no binary for this platform ({folder}); "
+                       f"the FMU has: {', '.join(found) or 'none'}")
+    return md
