@@ -75,7 +75,7 @@ def _check_structure(page: str) -> _Outline:
     """What ran, the summary with its verdict, Reading it, the figures, the details, in
     that order; every table at most MAX_TABLE_COLUMNS wide; numbers without float
     artefacts."""
-    from robocosim.orchestrator.report import MAX_TABLE_COLUMNS
+    from robocosim.orchestrator.outputs.report import MAX_TABLE_COLUMNS
 
     outline = _Outline()
     outline.feed(page)
