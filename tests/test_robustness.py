@@ -51,9 +51,12 @@ def test_a_margin_is_confirmed_by_direct_runs_inside_and_outside_it(cluster, tmp
                                                                    capsys):
     _, address = cluster
     out = tmp_path / "study"
+    # the task error's bisection against direct runs: stability left out of the criterion
+    # (at 0.2 ms the current loop is unstable: tests/test_verdict.py checks that side)
     assert main(["robustness", str(SIM2), "--step-sizes", "1e-4,2e-4",
                  "--vary", "arm.disturbance_scale=0.5:6", "--criterion",
-                 "max_task_error_mm<=20", "--margin-tol", "0.05", "--stop-time", STOP,
+                 "max_task_error_mm<=20", "--criterion-ignores-stability",
+                 "--margin-tol", "0.05", "--stop-time", STOP,
                  "--scheduler", address, "--output-dir", str(out)]) == 0
     rows = _csv(out / "margins.csv")
     assert [r["step_size"] for r in rows] == ["0.0001", "0.0002"]
@@ -242,8 +245,11 @@ def test_a_sweeps_runs_csv_is_refused_and_a_torn_row_dropped(tmp_path, capsys, m
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "holds a sweep (runs.csv), not a robustness" in err
 
-    whole = ["k1", "d", "ok", "", "0.0001", "jacobi", "zoh", "task_space", "0.0001", "{}",
-             "0", "margin"] + ["1"] * (len(COLUMNS) - 13) + ["w"]
+    given = {"run_key": "k1", "inputs": "d", "status": "ok", "error": "",
+             "step_size": "0.0001", "algorithm": "jacobi", "coupling": "zoh",
+             "controller": "task_space", "controller_period": "0.0001", "params": "{}",
+             "repeat": "0", "phase": "margin", "worker": "w"}
+    whole = [given.get(c, "1") for c in COLUMNS]  # by name: the columns may grow
     torn = tmp_path / "runs.csv"
     torn.write_text(",".join(COLUMNS) + "\n" + ",".join(whole) + "\n" + "k2,d,ok,,0.00")
     warnings = []

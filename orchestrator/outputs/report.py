@@ -31,6 +31,7 @@ RECORDINGS = ("results.csv", "reference.csv")
 #: a wider table shows these columns (where it has them), the file linked
 MAX_TABLE_COLUMNS = 10
 KEY_COLUMNS = ("time", "x", "y", "x_d", "y_d", "u1", "u2", "i1", "i2", "q1", "q2",
+               "configuration", "max_stable_step_text", "parameter", "margin", "limited_by",
                "step_size", "algorithm", "coupling", "controller_period", "params", "phase",
                "status", "stable", "stability_reason", "stability_margin",
                "max_task_error_mm", "max_voltage_V", "max_current_error_after_50ms_A")
@@ -253,9 +254,13 @@ def _scenario_text(folder: Path, scenario: Path | None) -> tuple[str, str]:
     for name in ("study.json", "max_stable_step.json"):
         study = _json(folder / name)
         if isinstance(study, dict) and study.get("scenario_text"):
+            a = study.get("as_run") or {}
+            stop = a.get("stop_time", study.get("stop_time_as_run"))
             return study["scenario_text"], (
                 f"scenario {study.get('scenario')} as the study read it ({name}); what the "
-                "study set over it is under What ran")
+                "study set over it is under What ran"
+                + (f"; its runs ended at stop_time = {stop:g} s" if isinstance(
+                    stop, (int, float)) else ""))
     run = _json(folder / "run.json")
     if isinstance(run, dict) and run.get("scenario"):
         path = Path(run["scenario"])
