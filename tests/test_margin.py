@@ -252,7 +252,8 @@ def test_sweep_cli_with_controller_periods_and_reference(fmus, tmp_path, capsys)
     for r in table.values():
         assert {"max_stable_step", "threshold_max_stable_step"} <= set(r)
     assert (out / "margin_vs_step.png").stat().st_size > 5000
-    assert (out / "max_stable_step_vs_period.png").stat().st_size > 5000
+    # one controller period is no period axis: a figure against it would be one point
+    assert not (out / "max_stable_step_vs_period.png").exists()
 
 
 def test_reference_on_a_plant_the_reference_cannot_model_is_refused_before_any_run(
@@ -328,8 +329,9 @@ def test_ecco_kicked_branch_takes_the_unkicked_branchs_micro_steps(fmus):
 
 
 def test_no_margin_leaves_the_threshold_verdict_alone(fmus, tmp_path, capsys):
-    """--no-margin: no margin per run (the rows say why), the table's max_stable_step empty,
-    its thresholds' verdict there."""
+    """--no-margin: no margin per run (the rows say why); the table's max_stable_step is
+    then the verdict's (the thresholds'): the largest stable run below the unstable one,
+    and limited_by names that run."""
     out = tmp_path / "out"
     code = main(["sweep", str(SIM2), "--step-sizes", "1e-4,3e-4", "--stop-time", "0.08",
                  "--no-margin", "--workers", "1", "--no-bisect", "--output-dir", str(out)])
@@ -340,4 +342,5 @@ def test_no_margin_leaves_the_threshold_verdict_alone(fmus, tmp_path, capsys):
     assert all(r["margin_error"].startswith("no margin asked for") for r in rows)
     with (out / "max_stable_step.csv").open(newline="") as f:
         (row,) = csv.DictReader(f)
-    assert row["max_stable_step"] == "" and float(row["threshold_max_stable_step"]) == 1e-4
+    assert float(row["max_stable_step"]) == float(row["threshold_max_stable_step"]) == 1e-4
+    assert row["limited_by"].startswith("the run at 0.0003 s: ")

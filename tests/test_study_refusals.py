@@ -65,6 +65,9 @@ def test_a_margin_that_is_not_monotone_is_no_number(fmus, tmp_path, capsys):
     code = main(["robustness", str(SIM2), "--step-sizes", "2e-4", "--vary", "arm.m2=0.5:2",
                  "--criterion", "max_task_error_mm<=20",
                  "--criterion", "max_current_error_after_50ms_A<=1", "--stop-time", "0.2",
+                 # the thresholds as written: the verdict's margin calls the heavy payload's
+                 # loop unstable too (every value fails: no crossing left to test)
+                 "--criterion-ignores-stability",
                  "--workers", "1", "--no-report", "--output-dir", str(out)])
     assert code == 0, capsys.readouterr().err
     (row,) = csv.DictReader((out / "margins.csv").open(newline=""))

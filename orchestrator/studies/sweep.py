@@ -394,8 +394,8 @@ def _resolve_margin(plan: SweepPlan, scenario) -> None:
             plan.margin = None
             plan.margin_note = (
                 f"no stability margin (the default window does not fit: {err}); "
-                "max_stable_step comes from the margin, so it is empty: give a longer "
-                "--stop-time or --margin-at/--margin-window")
+                "max_stable_step is then the verdicts' bracket (the thresholds' alone): "
+                "give a longer --stop-time or --margin-at/--margin-window")
             return
         plan.margin = auto
         return
