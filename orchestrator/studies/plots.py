@@ -140,7 +140,7 @@ def plot_margins(rows, out: Path, label, config_of, limits: dict, monolithic: tu
         if not pts:
             continue
         mono = tuple(cfg[:2]) == monolithic
-        ax.plot(*zip(*pts), "ks--" if mono else "o-", color=None if mono else f"C{k % 10}",
+        ax.plot(*zip(*pts), "s--" if mono else "o-", color="k" if mono else f"C{k % 10}",
                 label=label(cfg) + (" (against its controller period)" if mono else ""))
         h = limits.get(cfg)
         if h:
