@@ -85,14 +85,15 @@ def summary_rows(folder: Path, kind: str, read_json, read_csv):
         return ["", "value"], rows, ""
     if kind == "sweep":
         rows = read_csv(folder / "max_stable_step.csv")
-        runs = read_csv(folder / "runs.csv")
+        runs = [r for r in read_csv(folder / "runs.csv") if r.get("phase") != "root"]
         unstable = sum(r.get("stable") == "False" for r in runs)
         out = [[r.get("configuration"), r.get("max_stable_step_text"),
                 r.get("limited_by", ""), r.get("stable_step_vs_jacobi_zoh") or "-",
                 r.get("stable_step_vs_monolithic") or "-"] for r in rows]
         return (["configuration", "max stable step [s]", "limited by", "x jacobi/zoh",
                  "x monolithic"], out,
-                f"{len(runs)} run(s) in runs.csv, {unstable} judged UNSTABLE (the verdict of "
+                f"{len(runs)} run(s) in runs.csv (besides the margin's root runs), "
+                f"{unstable} judged UNSTABLE (the verdict of "
                 "orchestrator/outputs/verdict.py: thresholds, then the margin)")
     if kind == "robustness study":
         rows = read_csv(folder / "margins.csv")
