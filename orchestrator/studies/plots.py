@@ -38,12 +38,13 @@ def plot_sweep(rows, out: Path, stable, label, config_of, limits: dict | None = 
     limits = limits or {}
     rows = [r for r in rows if r.get("phase") != "root"]  # the margin alone: no metrics
     configs = sorted({config_of(r) for r in rows}, key=label)
-    for metric, name, ylabel, limit in (
+    for metric, name, ylabel, limit, unit in (
             ("max_task_error_mm", "task_error_vs_step.png", "max task error [mm]",
-             stable.max_task_error_mm),
+             stable.max_task_error_mm, "mm"),
             ("max_current_error_after_50ms_A", "current_error_vs_step.png",
-             "max |i - i_d| after 50 ms [A]", stable.max_current_error_A),
-            ("max_voltage_V", "voltage_vs_step.png", "max |u| [V]", stable.max_voltage_V)):
+             "max |i - i_d| after 50 ms [A]", stable.max_current_error_A, "A"),
+            ("max_voltage_V", "voltage_vs_step.png", "max |u| [V]", stable.max_voltage_V,
+             "V")):
         if not any(_num(r.get(metric)) for r in rows):
             continue  # a metric no run has (no motors, or runs shorter than 50 ms)
         fig, ax = plt.subplots(figsize=(7.5, 4.5))
@@ -62,7 +63,7 @@ def plot_sweep(rows, out: Path, stable, label, config_of, limits: dict | None = 
             ax.plot(*zip(*unstable_pts), "x", color="k", ms=9, mew=2,
                     label="unstable run (the verdict)")
         ax.axhline(limit, color=COLOURS[False], ls="--", lw=1,
-                   label=f"threshold of a stable run: {limit:g}")
+                   label=f"threshold of a stable run: {limit:g} {unit}")
         if missing:
             ax.set_title(f"{missing} run(s) without a value not shown (did not complete "
                          "or could not start)", fontsize=8)
