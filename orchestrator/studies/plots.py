@@ -84,7 +84,7 @@ def plot_stability_map(rows, out, stable, label, config_of, configs, limits):
     plt = _plt()
     steps = sorted({float(r["step_size"]) for r in rows})
     fig, ax = plt.subplots(figsize=(8, 0.5 * len(configs) + 2.2))
-    seen = set()
+    seen, beyond = set(), False
     for i, cfg in enumerate(configs):
         for r in rows:
             if config_of(r) != cfg:
@@ -94,11 +94,15 @@ def plot_stability_map(rows, out, stable, label, config_of, configs, limits):
             ax.scatter([float(r["step_size"])], [i], marker="s", s=90, c=COLOURS[s],
                        edgecolors="k", linewidths=0.6, zorder=3)
         h = limits.get(cfg)
+        mine = [float(r["step_size"]) for r in rows if config_of(r) == cfg]
         if h:
             ax.plot([h, h], [i - 0.38, i + 0.38], color="k", lw=2.5, zorder=4)
+        elif mine and all(_state(r, stable) is True for r in rows if config_of(r) == cfg):
+            beyond = True  # stable on the whole grid: the limit lies beyond its end
+            ax.plot([max(mine) * 1.15], [i], ">", color="k", ms=9, zorder=4)
     ax.set_xscale("log")
     if steps:
-        ax.set_xlim(steps[0] / 1.3, steps[-1] * 1.3)
+        ax.set_xlim(steps[0] / 1.3, steps[-1] * 1.35)
     ax.set_ylim(len(configs) - 0.5, -0.5)
     ax.set_yticks(range(len(configs)), [label(c) for c in configs], fontsize=7)
     ax.set_xlabel("communication step [s] (log)")
@@ -107,6 +111,9 @@ def plot_stability_map(rows, out, stable, label, config_of, configs, limits):
                       label=NAMES[s]) for s in (True, False, None, "error") if s in seen]
     handles.append(Line2D([], [], color="k", lw=2.5, label="maximum stable step (the "
                           "headline of max_stable_step.csv)"))
+    if beyond:
+        handles.append(Line2D([], [], marker=">", ls="", color="k", ms=8,
+                              label="stable on the whole grid: the limit lies beyond"))
     ax.legend(handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.25),
               ncol=2, frameon=False)
     ax.set_title("Verdict of every run (orchestrator/outputs/verdict.py)", fontsize=10)
