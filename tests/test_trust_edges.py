@@ -421,13 +421,13 @@ def test_sigterm_on_a_sweep_says_one_line_and_keeps_the_rows(fmus, tmp_path, sig
          "--no-margin", "--no-bisect", "--workers", "1", "--output-dir", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
     seen, end = b"", time.monotonic() + 120
-    while b"runs: 1 of " not in seen and time.monotonic() < end:
+    while b"| 1/6 runs" not in seen and time.monotonic() < end:
         if select.select([proc.stderr], [], [], 0.2)[0]:
             chunk = os.read(proc.stderr.fileno(), 4096)
             if not chunk:
                 break
             seen += chunk
-    assert b"runs: 1 of " in seen, seen[-500:]
+    assert b"| 1/6 runs" in seen, seen[-500:]  # the tqdm line: 1 of 6 runs done
     proc.send_signal(getattr(signal, signame))  # a run is under way on the worker
     _, rest = proc.communicate(timeout=60)
     assert proc.returncode == code
