@@ -37,10 +37,10 @@ def _forget_refused_folder(out: Path) -> None:
         pass
 
 
-def _run(args) -> int:
-    import signal
-    import threading
-
+def prepare_scenario(args):
+    """The scenario a run takes from its options (``robocosim run`` and ``robocosim.run``
+    alike): times, step, algorithm, controller period, --set, record_every applied and
+    checked, every mistake refused by name before anything is loaded or written."""
     scenario = load_target(args.scenario)
     original_step = scenario.step_size
     _check_typed_times(args, scenario)
@@ -78,6 +78,14 @@ def _run(args) -> int:
         from ..studies.reference import check_reference
 
         check_reference(scenario)
+    return scenario
+
+
+def _run(args) -> int:
+    import signal
+    import threading
+
+    scenario = prepare_scenario(args)
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, terminate_as_exit) if main_thread else None
     try:

@@ -15,7 +15,7 @@ step_rejection = false                # undo and halve a failing step (needs FMU
 rejection_max_change = 10.0           # also reject when an output jumps by 10 x (1 + |y|)
 # order = ["controller", ["motor", "arm"]]   # a list: a stage stepped together (Jacobi)
 power_bonds = [["motor.tau1", "arm.qd1"]]  # effort and flow outputs: energy residual
-ecco_abs_tolerance = 1e-6             # ecco_* keys: algorithm "ecco" (orchestrator/energy.py)
+ecco_abs_tolerance = 1e-6             # ecco_*: algorithm "ecco" (orchestrator/core/energy.py)
 # with algorithm = "implicit" only (the defaults shown):
 # implicit_tolerance = 1e-6           # max relative change of the coupled signals
 # implicit_max_iterations = 20        # iterations of a step at most
@@ -30,9 +30,17 @@ period = 1e-4                         # [s], a whole multiple of step_size
 parameters = { beta = 100.0 }
 # replaces = "controller"             # stand in for the SSD's controller FMU (closed loop)
 
-[initial_state]                       # zero initial tracking error (NOTES.md)
+[initial_state]                       # zero initial tracking error (docs/physics.md)
 from_controller = true
 link_lengths = [0.75, 0.75]           # true lengths, for the task-space laws
+
+[plant]                               # where the controller's plant quantities come from
+link_lengths = ["arm.l1", "arm.l2"]   # FMU parameters, system parameter connectors or numbers
+
+[controller_fmu]                      # a component that is a sampled controller (its role)
+instance = "controller"               # its outputs are held samples (metrics align them)
+period = "period"                     # its parameter holding the sample period [s]
+checks = "task_space"                 # this law's plant checks, with the FMU's parameters
 
 [start_values]                        # FMU variables or system parameters
 "arm.disturbance_scale" = 1.0
@@ -78,7 +86,7 @@ COUPLINGS = ("zoh", "extrapolate", "input-derivatives")
 SCHEMA = {
     "": {"name": str, "description": str, "system": str, "simulation": dict,
          "controller": dict, "initial_state": dict, "start_values": dict, "output": dict,
-         "replace": dict, "ports": dict},
+         "replace": dict, "ports": dict, "plant": dict, "controller_fmu": dict},
     "simulation": {"start_time": (int, float), "stop_time": (int, float),
                    "step_size": (int, float), "algorithm": str, "order": list,
                    "coupling": str, "step_rejection": bool,
@@ -90,7 +98,75 @@ SCHEMA = {
                    "implicit_first_guess": str},
     "controller": {"name": str, "period": (int, float), "parameters": dict, "replaces": str},
     "initial_state": {"from_controller": bool, "link_lengths": list},
+    "controller_fmu": {"instance": str, "period": str, "checks": str},
     "output": {"variables": list, "record_every": int},
+}
+
+#: section.key -> what it sets, and its default in words where the default is not a value
+#: of :class:`Scenario` (docs/scenario-format.md is made from these, SCHEMA and the
+#: defaults: ``bash dev/scenario-format``; tests/test_docs.py checks that it is)
+KEY_DOCS = {
+    "name": ("the run's name: the output folder `out/<name>`", "the file's stem"),
+    "description": ("free text, shown in reports", None),
+    "system": ("the plant: an SSP .ssd, .ssp or folder, relative to this file", "required"),
+    "simulation": ("times, step, algorithm and coupling", None),
+    "controller": ("the Python controller and its parameters; none: open loop", None),
+    "initial_state": ("the plant's initial state", None),
+    "start_values": ("FMU variables (instance.variable) or system parameters -> value",
+                     None),
+    "output": ("what is recorded", None),
+    "replace": ("instance -> FMU file (relative to this file): a vendor's FMU swapped in",
+                None),
+    "ports": ("instance.connector -> the new FMU's variable, or a table (below)", None),
+    "plant": ("a controller's plant quantity (its PLANT: `link_lengths` for the paper's laws) "
+              "-> its sources: FMU parameters `instance.variable` (converted from their "
+              "unit), system parameter connectors or numbers", "the law's declared sources "
+              "(`arm.l1`, `arm.l2`)"),
+    "controller_fmu": ("the component that is a sampled controller, declared (below)",
+                       "none: no component is one"),
+    "controller_fmu.instance": ("the component: its outputs are held samples, the metrics "
+                                "compare its sample at t_k with the plant at t_k", "required"),
+    "controller_fmu.period": ("its parameter holding the sample period [s]: a step must "
+                              "divide it", "none: not checked"),
+    "controller_fmu.checks": ("a built-in law whose plant checks (path in reach) apply, with "
+                              "the FMU's parameters of the same names", "none"),
+    "simulation.start_time": ("start time [s]", "the SSD's DefaultExperiment startTime, "
+                                                "else 0"),
+    "simulation.stop_time": ("stop time [s]", "the SSD's DefaultExperiment stopTime; "
+                                              "with neither, the run is refused"),
+    "simulation.step_size": ("communication step [s]", "the SSD's OSP baseStepSize; with "
+                                                       "neither, the run is refused"),
+    "simulation.algorithm": ("the master algorithm", None),
+    "simulation.order": ("Gauss-Seidel order of instances; a list in it is a stage stepped "
+                         "together", "the SSD's component order"),
+    "simulation.coupling": ("how inputs are held over a step (jacobi only)", None),
+    "simulation.step_rejection": ("undo and halve a failing step (needs FMU state)", None),
+    "simulation.rejection_max_change": ("also reject a step when an output jumps by this "
+                                        "times (1 + |y|)", None),
+    "simulation.power_bonds": ("`[[\"X.effort\", \"Y.flow\"], ...]`: the energy residual "
+                               "of each exchange (ecco needs them)", None),
+    "simulation.implicit_tolerance": ("max relative change of the coupled signals", None),
+    "simulation.implicit_max_iterations": ("iterations of a step at most", None),
+    "simulation.implicit_inner": ("how the FMUs step inside an iteration", None),
+    "simulation.implicit_hold": ("what is held over the step (end: backward-Euler-like; "
+                                 "mean: trapezoidal)", None),
+    "simulation.implicit_nonconvergence": ("a step still apart after max iterations: stop "
+                                           "the run, or accept it and count it", None),
+    "simulation.implicit_first_guess": ("the first guess of the end-of-step values", None),
+    "controller.name": ("the control law (the table below), `module:Class` or "
+                        "`file.py:Class` (relative to this file)", "none: open loop"),
+    "controller.period": ("sample period [s], a whole multiple of step_size",
+                          "the step: it samples every step"),
+    "controller.parameters": ("the law's parameters (the tables below)", None),
+    "controller.replaces": ("the SSD's controller FMU this Python controller stands in for",
+                            None),
+    "initial_state.from_controller": ("start the plant at the controller's desired state "
+                                      "(zero initial tracking error)", None),
+    "initial_state.link_lengths": ("the true link lengths [m], for the task-space laws; "
+                                   "used when the system has no arm parameters to read",
+                                   "the arm FMU's own"),
+    "output.variables": ("extra FMU outputs to record (instance.variable)", None),
+    "output.record_every": ("record every n-th communication step", None),
 }
 
 
@@ -114,6 +190,10 @@ class Scenario:
     link_lengths: tuple[float, float] = (0.75, 0.75)
     #: link_lengths given in the scenario ([initial_state]); else the arm's own are used
     link_lengths_given: bool = False
+    #: [plant]: PLANT quantity -> its sources (names or numbers), run/plant.py resolves them
+    plant: dict = field(default_factory=dict)
+    #: [controller_fmu]: the component that is a sampled controller, and how to check it
+    controller_fmu: dict = field(default_factory=dict)
     start_values: dict = field(default_factory=dict)
     output_variables: list[str] = field(default_factory=list)
     record_every: int = 1
@@ -127,6 +207,11 @@ class Scenario:
     implicit: dict = field(default_factory=dict)  # the implicit_* keys given (implicit.py)
     #: "start_values.KEY" -> ", line N" in the scenario file, for messages
     lines: dict = field(default_factory=dict)
+
+    @property
+    def base_dir(self) -> Path | None:
+        """The folder a scenario's relative names (a controller's file.py) start from."""
+        return self.path.parent if self.path is not None else None
 
     def copy(self, **changes) -> Scenario:
         new = copy.deepcopy(self)
@@ -221,7 +306,7 @@ class Scenario:
             if key.startswith("controller.") and self.controller is not None:
                 param = key.split(".", 1)[1]
                 self.controller_parameters[param] = controller_value(self.controller, param,
-                                                                     text)
+                                                                     text, self.base_dir)
             else:
                 self.start_values[key] = CommandLineValue(text)
 
@@ -301,7 +386,7 @@ def parse_value(text: str):
         return text
 
 
-def controller_value(controller: str | None, param: str, text: str):
+def controller_value(controller: str | None, param: str, text: str, base_dir=None):
     """A ``--set controller.PARAM=TEXT`` value, parsed against the parameter's declared
     type when the controller declares it (robocosim.controllers.parse_parameter)."""
     try:
@@ -311,7 +396,7 @@ def controller_value(controller: str | None, param: str, text: str):
     if controller is None:
         raise ScenarioError(f"--set controller.{param}={text}: the scenario has no controller")
     try:
-        return parse_parameter(controller, param, text)
+        return parse_parameter(controller, param, text, base_dir)
     except ValueError as err:
         raise ScenarioError(f"--set controller.{param}={text}: {err}") from None
 
@@ -357,7 +442,7 @@ def load_scenario(path) -> Scenario:
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: malformed TOML: {err}") from None
     _check_section(path, text, "", data)
-    for section in ("simulation", "controller", "initial_state", "output"):
+    for section in ("simulation", "controller", "initial_state", "output", "controller_fmu"):
         _check_section(path, text, section, data.get(section, {}))
     if "system" not in data:
         raise ScenarioError(f"{path}: missing key 'system' (the .ssd/.ssp of the plant)")
@@ -402,6 +487,11 @@ def load_scenario(path) -> Scenario:
                                     and 0 < v < 1e3 for v in lengths):
         raise ScenarioError(f"{path}{_line_of(text, 'link_lengths')}: link_lengths must be two "
                             f"numbers between 0 and 1000 [m], got {lengths!r}")
+    plant = _plant_table(path, text, data.get("plant", {}))
+    role = data.get("controller_fmu", {})
+    if role and "instance" not in role:
+        raise ScenarioError(f"{path}{_line_of(text, 'controller_fmu')}: [controller_fmu] needs "
+                            "an instance (the component that is the controller)")
     implicit_keys = [k for k in sim if k.startswith("implicit_")]
     if implicit_keys and sim.get("algorithm", "jacobi") != "implicit":
         raise ScenarioError(f"{path}{_line_of(text, implicit_keys[0])}: {implicit_keys[0]} is "
@@ -432,6 +522,8 @@ def load_scenario(path) -> Scenario:
         initial_from_controller=init.get("from_controller", True),
         link_lengths=(float(lengths[0]), float(lengths[1])),
         link_lengths_given="link_lengths" in init,
+        plant=plant,
+        controller_fmu=dict(role),
         start_values=dict(data.get("start_values", {})),
         output_variables=list(out.get("variables", [])),
         record_every=int(out.get("record_every", 1)),
@@ -448,6 +540,22 @@ def load_scenario(path) -> Scenario:
     if scenario.stop_time is not None and scenario.step_size is not None:
         scenario.check()  # else the command line may still give them: checked then
     return scenario
+
+
+def _plant_table(path, text, table: dict) -> dict:
+    """[plant]: each quantity a list of sources, each a name (an FMU parameter
+    ``instance.variable`` or a system parameter connector) or a finite number."""
+    out = {}
+    for key, value in table.items():
+        items = value if isinstance(value, list) else [value]
+        if not items or not all((isinstance(v, str) and v.strip()) or (
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v))
+                for v in items):
+            raise ScenarioError(f"{path}{_line_of(text, key)}: [plant] {key} = {value!r} must "
+                                "be names (instance.variable or a system parameter connector) "
+                                "or finite numbers, or a list of them")
+        out[key] = list(items)
+    return out
 
 
 def _default_experiment(system: Path) -> dict:
