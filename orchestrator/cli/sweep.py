@@ -128,9 +128,12 @@ SWEEP_DESCRIPTION = """\
 Run a grid of runs of SCENARIO over the communication step (and controller
 periods, algorithms, couplings, controllers, start values, controller
 parameters) on Dask. Each run gets a stability margin (minus the growth rate
-of a small kick, > 0 stable); each configuration's maximum stable step is the
-margin's root, refined by runs of the margin alone, with the thresholds'
-bisection beside it as a second opinion. --reference adds the monolithic loop
+of a small kick, > 0 stable) and one verdict (docs/verdicts.md: the
+--stable-* thresholds, then the margin), written in runs.csv's `stable` and
+`stability_reason`; each configuration's maximum stable step is the margin's
+root, refined by runs of the margin alone, capped by any run judged unstable
+at or below it (`limited_by` says which), with the verdicts' bisection beside
+it as a second opinion. --reference adds the monolithic loop
 per controller period: the controller's own limit. Rows go to
 OUTPUT_DIR/runs.csv as they arrive; the same command again runs only what is
 missing. A run's key holds every axis, the stop time and digests of the
