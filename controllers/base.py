@@ -28,12 +28,14 @@ from dataclasses import dataclass
 class PlantNeed:
     """`size` numbers in `unit` that a law needs from the plant: `doc` says what they are;
     `default`, where they come from when the scenario's [plant] table does not say
-    (FMU parameters ``instance.variable`` or system parameter connectors)."""
+    (FMU parameters ``instance.variable`` or system parameter connectors); `positive`:
+    each must be > 0 (a length, a mass)."""
 
     doc: str
     size: int
     unit: str
     default: tuple[str, ...] = ()
+    positive: bool = False
 
 
 class DiscreteController:

@@ -55,7 +55,7 @@ class PaperLaw(DiscreteController):
     """
 
     PLANT = {"link_lengths": PlantNeed("the true arm's link lengths l1, l2 (eq. 47)", 2, "m",
-                                       ("arm.l1", "arm.l2"))}
+                                       ("arm.l1", "arm.l2"), positive=True)}
 
     #: parameter -> declared type and default (controllers/params.py); subclasses extend it
     PARAMETERS = {

@@ -367,15 +367,27 @@ def test_a_path_leaving_the_workspace_stops_the_run_with_the_reason(fmus, tmp_pa
 
 def test_a_bad_fmu_parameter_is_one_line_with_the_fmus_message(fmus, tmp_path, capsys, caplog):
     # a NaN is refused before the FMU (typed values); a value the FMU itself refuses:
-    code = main(["run", str(SIM2), "--stop-time", "0.01", "--set", "arm.l1=-1",
+    code = main(["run", str(SIM2), "--stop-time", "0.01", "--set", "arm.m1=-1",
                  "--output-dir", str(tmp_path / "o")])
     assert code == 2
     line = _one_error_line(capsys)
     assert line == ("robocosim: error: arm: fmi2ExitInitializationMode returned fatal (arm: arm "
-                    "parameter l1 = -1.0 must be finite and > 0)")
+                    "parameter m1 = -1.0 must be finite and > 0)")
     loud = [r for r in caplog.records if r.name.startswith("robocosim.fmu")
             and r.levelno >= 30]
     assert loud == []  # the FMU's message is in the line; pythonfmu's trailer is debug
+
+
+def test_a_link_length_the_controller_cannot_use_is_refused_before_the_fmu(fmus, tmp_path,
+                                                                          capsys):
+    """arm.l1 is also the controller's plant (its PLANT link_lengths): refused by it first,
+    naming where the value came from."""
+    code = main(["run", str(SIM2), "--stop-time", "0.01", "--set", "arm.l1=-1",
+                 "--output-dir", str(tmp_path / "o")])
+    assert code == 2
+    line = _one_error_line(capsys)
+    assert "controller 'task_space' needs link_lengths" in line
+    assert "> 0: arm.l1 = -1 as set" in line
 
 
 # -- the command line ---------------------------------------------------------------------------

@@ -114,5 +114,7 @@ def resolve_plant(needs: dict, scenario, fit, bus, who: str) -> tuple[dict, dict
         if not all(math.isfinite(v) for v in found):
             raise ScenarioError(f"{where} needs {name} ({need.doc}): {', '.join(said)} is not "
                                 "finite")
+        if need.positive and not all(v > 0 for v in found):
+            raise ScenarioError(f"{where} needs {name} ({need.doc}) > 0: {', '.join(said)}")
         values[name], how[name] = tuple(found), ", ".join(said)
     return values, how
