@@ -48,7 +48,8 @@ from pathlib import Path
 from ..common.errors import ScenarioError
 from ..common.typed_text import decimal_value, is_decimal
 from ..outputs.run_table import AXES, COLUMNS, MARGIN, METRICS, RunTable
-from .checks import check_bisect_tol, check_plan, period_fits, positive_finite, runnable
+from ..outputs.verdict import NOT_APPLICABLE, Thresholds
+from .checks import check_bisect_tol, check_plan, period_fits, runnable
 from .margin import MarginSettings
 from .runner import Progress, execute, make_client
 from .specs import MONOLITHIC, config_label, config_of, scenario_of
@@ -59,34 +60,10 @@ MAX_BISECT_ROUNDS = 40
 MAX_ROOT_ROUNDS = 20
 
 
-@dataclass(frozen=True)
-class Stability:
-    max_task_error_mm: float = 200.0
-    max_voltage_V: float = 200.0
-    max_current_error_A: float = 1.0
-
-    def __post_init__(self):
-        for option, value in (("--stable-task-error-mm", self.max_task_error_mm),
-                              ("--stable-voltage-V", self.max_voltage_V),
-                              ("--stable-current-error-A", self.max_current_error_A)):
-            positive_finite(value, option)
-
-    def __call__(self, row: dict) -> bool:
-        if row.get("status") != "ok":
-            return False
-        has_currents = row.get("max_current_A") not in (None, "")
-        after_50ms = row.get("max_current_error_after_50ms_A")
-        if has_currents and after_50ms in (None, ""):
-            return False  # a run too short to judge its current loop is not judged stable
-        try:
-            err = float(row["max_task_error_mm"])
-            volt = float(row.get("max_voltage_V") or 0.0)
-            cur = float(after_50ms or 0.0)
-        except (TypeError, ValueError):
-            return False
-        return (all(math.isfinite(v) for v in (err, volt, cur))
-                and err <= self.max_task_error_mm and volt <= self.max_voltage_V
-                and cur <= self.max_current_error_A)
+#: the thresholds of a stable run; the verdict itself (thresholds, then the margin) is
+#: orchestrator/outputs/verdict.py's, the one every run, study, report and picture reads
+Stability = Thresholds
+DEFAULT_STABILITY = Thresholds()
 
 
 def input_digest(scenario_path) -> str:
@@ -207,11 +184,6 @@ def run_one(spec: dict) -> dict:
     return row
 
 
-#: a margin_error that says the margin does not apply (no Python controller to kick, an FMU
-#: without state get/set): the run is judged by the thresholds alone, not called unstable
-NOT_APPLICABLE = "not applicable: "
-
-
 def _margin_of(sc, settings: dict | None, monolithic: bool) -> dict:
     """The MARGIN columns of a run: the margin and where, or why there is none."""
     from ..common.errors import FmuError, SimulationError
@@ -238,6 +210,30 @@ def _margin_of(sc, settings: dict | None, monolithic: bool) -> dict:
         return {"stability_margin": None, "margin_at": None, "margin_error": why}
     return {"stability_margin": m.margin, "margin_at": float(f"{m.at:.10g}"),
             "margin_error": ""}
+
+
+def auto_margin_settings(sc) -> MarginSettings | str:
+    """The margin's default settings for a run of `sc` (the sweep's "auto": the default
+    window, at least 2 BLOCKS of the longest step or controller period), or why they do not
+    fit the run (a text starting "no margin")."""
+    from .margin import BLOCKS
+
+    longest = max(sc.step_size, sc.controller_period or sc.step_size)
+    auto = MarginSettings(window=max(MarginSettings.window, 2 * BLOCKS * longest))
+    try:
+        auto.check(sc.stop_time, sc.start_time, longest)
+    except ScenarioError as err:
+        return f"no margin: the run is too short for the default window ({err})"
+    return auto
+
+
+def margin_of_run(sc) -> dict:
+    """The MARGIN columns of one run of `sc` at the default settings (`robocosim run`, a
+    robustness study's run), or why there is none."""
+    settings = auto_margin_settings(sc)
+    if isinstance(settings, str):
+        return {"stability_margin": None, "margin_at": None, "margin_error": settings}
+    return _margin_of(sc, settings.as_dict(), monolithic=False)
 
 
 @dataclass
@@ -398,8 +394,8 @@ def _resolve_margin(plan: SweepPlan, scenario) -> None:
             plan.margin = None
             plan.margin_note = (
                 f"no stability margin (the default window does not fit: {err}); "
-                "max_stable_step comes from the margin, so it is empty: give a longer "
-                "--stop-time or --margin-at/--margin-window")
+                "max_stable_step is then the verdicts' bracket (the thresholds' alone): "
+                "give a longer --stop-time or --margin-at/--margin-window")
             return
         plan.margin = auto
         return
@@ -423,7 +419,7 @@ def plan_rows(plan: SweepPlan, rows) -> list[dict]:
     return mine
 
 
-def run_sweep(plan: SweepPlan, output_dir: Path, client, stable: Stability = Stability(),
+def run_sweep(plan: SweepPlan, output_dir: Path, client, stable: Stability = DEFAULT_STABILITY,
               bisect_tol: float | None = 0.1, progress: bool = True, log=print,
               margin_tol: float = 0.02, lock=None) -> dict:
     """The grid, then the margin's roots and the threshold bisection; returns per
@@ -522,7 +518,7 @@ def _margin(row):
     value = row.get("stability_margin")
     if value in (None, ""):
         why = str(row.get("margin_error") or "")
-        return "skip" if not why or why.startswith(("no margin asked", NOT_APPLICABLE)) \
+        return "skip" if not why or why.startswith(("no margin", NOT_APPLICABLE)) \
             else None
     value = float(value)
     return value if math.isfinite(value) else None
@@ -645,11 +641,64 @@ def _margin_text(b, steps) -> str:
     return "n/a"
 
 
+def _headline(b: dict, hs, hu, rows, stable, steps):
+    """(maximum stable step, its text, what limited it) of one configuration: the margin's
+    root, unless a run at or below it is judged unstable (a threshold broken where the
+    margin is still > 0): then the largest stable run below that one, so the headline and
+    every run's verdict agree."""
+    root = b["root"]
+    if root is not None and (hu is None or hu > root):
+        return root, f"{root:.4g}", "margin's root"
+    if hu is not None and (root is not None or hs is not None):
+        at = [r for r in rows if r.get("phase") != "root"
+              and float(r["step_size"]) == hu and not stable(r)]
+        why = stable.judge(at[0]).reason if at else "unstable"
+        text = f"{hs:.4g}" if hs is not None else f"< {min(steps):g}"
+        return hs, text, f"the run at {hu:.4g} s: {why}"
+    if b["lo"] is not None and b["hi"] is None:
+        why = "no unstable run on the grid: a longer step would find the limit"
+    elif b["lo"] is None and b["hi"] is not None:
+        why = "no stable run on the grid: a shorter step would find the limit"
+    else:
+        why = "no margin measured"
+    return None, _margin_text(b, steps), why
+
+
+def _as_run(plan) -> dict:
+    """The scenario as the sweep ran it: its file's text, and what the sweep set over it
+    (so that `robocosim report DIR` needs nothing else)."""
+    from ..system.scenario import load_scenario
+    from ..system.ssd import read_system
+
+    path = Path(plan.scenario)
+    sc = load_scenario(path)
+    try:
+        fmus = {k: str(v) for k, v in {**read_system(sc.system).components,
+                                        **sc.replace}.items()}
+    except Exception as err:  # said, not fatal: the table is written all the same
+        fmus = {"?": f"not read: {err}"}
+    return {"study": "sweep", "scenario": str(path.resolve()),
+            "scenario_text": path.read_text(encoding="utf-8"),
+            "as_run": {"name": sc.name, "system": str(sc.system), "fmus": fmus,
+                       "stop_time": plan.stop_time if plan.stop_time is not None
+                       else sc.stop_time,
+                       "step_sizes": plan.step_sizes, "algorithms": plan.algorithms,
+                       "couplings": plan.couplings,
+                       "controllers": [c or sc.controller or "" for c in plan.controllers],
+                       "controller_periods": plan.controller_periods or "every step",
+                       "params": plan.params, "reference": plan.reference}}
+
+
 def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, tol):
     """max_stable_step.json/.csv, the table on stdout and the plots, from this plan's rows."""
     step = min(plan.step_sizes)
     thresholds, roots = result["threshold_max_stable_step"], result["max_stable_step"]
-    margin_limit = {c: b["root"] for c, b in roots.items()}
+    empty = {"lo": None, "hi": None, "root": None, "m_lo": None, "m_hi": None,
+             "evaluations": 0}
+    heads = {c: _headline(roots.get(c, empty), *thresholds[c],
+                          [r for r in all_rows if plan.config_of(r) == c], stable,
+                          plan.step_sizes) for c in thresholds}
+    margin_limit = {c: h[0] for c, h in heads.items()}  # what every ratio and plot reads
     rows = []
     for c in sorted(thresholds, key=config_label):
         hs, hu = thresholds[c]
@@ -667,8 +716,10 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
         else:
             verdict = (f"< {min(plan.step_sizes):g}" if hs is None else
                        (f">= {hs:g}" if hu is None else f"{hs:.4g}"))
-        rows.append({"configuration": config_label(c), "max_stable_step": b["root"],
-                     "max_stable_step_text": _margin_text(b, plan.step_sizes),
+        headline, text, limited_by = heads[c]
+        rows.append({"configuration": config_label(c), "max_stable_step": headline,
+                     "max_stable_step_text": text, "limited_by": limited_by,
+                     "margin_root_s": b["root"],
                      "margin_bracket_low_s": b["lo"], "margin_at_low_per_s": b["m_lo"],
                      "margin_bracket_high_s": b["hi"], "margin_at_high_per_s": b["m_hi"],
                      "margin_root_runs": b["evaluations"],
@@ -677,35 +728,38 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
                      "stable_step_vs_jacobi_zoh": gain,
                      "stable_step_vs_monolithic": vs_mono,
                      f"task_error_at_{step:g}s_vs_jacobi_zoh": error_ratio})
-    definition = {"completed": True, "max_task_error_mm <=": stable.max_task_error_mm,
-                  "max_voltage_V <=": stable.max_voltage_V,
-                  "max_current_error_after_50ms_A <=": stable.max_current_error_A,
-                  "bisection_rel_tol": tol}
+    definition = {"completed": True, **stable.as_dict(), "bisection_rel_tol": tol,
+                  "verdict": "orchestrator/outputs/verdict.py: the thresholds, then the margin"}
     margin = plan.margin.as_dict() if isinstance(plan.margin, MarginSettings) else None
     (out / "max_stable_step.json").write_text(strict_json(
-        {"inputs": plan.inputs, "stable_means": definition, "margin": margin,
+        {**_as_run(plan), "inputs": plan.inputs, "stable_means": definition,
+         "margin": margin,
          "margin_note": plan.margin_note or None, "configurations": rows}))
     with (out / "max_stable_step.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["configuration"])
         w.writeheader()
         w.writerows({k: "" if v is None or isinstance(v, float) and not math.isfinite(v)
                      else v for k, v in r.items()} for r in rows)
-    print(f"{'configuration':<44} {'max stable step [s]':>19} {'thresholds [s]':>14} "
-          f"{'x jacobi/zoh':>12} {'x monolithic':>12}   (max stable step: margin's root; "
-          "thresholds: the bisection's)")
+    print(f"{'configuration':<44} {'max stable step [s]':>19} {'verdicts [s]':>14} "
+          f"{'x jacobi/zoh':>12} {'x monolithic':>12}   (max stable step: margin's root, "
+          "or the largest stable run below an unstable one; verdicts: their bisection's)")
     for r in rows:
         gain, vs_mono = r["stable_step_vs_jacobi_zoh"], r["stable_step_vs_monolithic"]
         print(f"{r['configuration']:<44} {r['max_stable_step_text']:>19} "
               f"{r['threshold_verdict'][:14]:>14} "
               f"{'-' if gain is None else format(gain, '.3f'):>12} "
               f"{'-' if vs_mono is None else format(vs_mono, '.3f'):>12}")
+    for r in rows:
+        if r["limited_by"].startswith("the run at"):
+            print(f"  {r['configuration']}: {r['limited_by']}")
     if plan.margin_note:
         print(f"note: {plan.margin_note}")
     try:
         from .plots import plot_margins, plot_sweep
 
-        plot_sweep(all_rows, out, stable, config_label, plan.config_of)
-        plot_margins(all_rows, out, config_label, plan.config_of, margin_limit, MONOLITHIC)
+        plot_sweep(all_rows, out, stable, config_label, plan.config_of, margin_limit)
+        plot_margins(all_rows, out, config_label, plan.config_of, margin_limit, MONOLITHIC,
+                     by_period=len(plan.controller_periods) > 1)
     except Exception as err:  # plots never cost the table
         print(f"plots not written: {err}", file=sys.stderr)
 

@@ -160,6 +160,9 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
         recorder = TimeSeriesRecorder(sc.record_every, keep=True)
         result = run_scenario(sc, [recorder, provenance], stepper=stepper)
         metrics = compute_metrics(result)
+        from robocosim.orchestrator.outputs.verdict import judge
+
+        metrics.update(judge(metrics).as_dict())  # as metrics.json has it (the thresholds')
         out = None
     else:
         from robocosim.orchestrator.outputs.run_files import RunFilesWriter
