@@ -270,6 +270,11 @@ def test_record_patterns_choose_the_columns(std, tmp_path):
                "--record", "C.*")
     assert done.returncode != 0
     assert "outputs: 'C.*' matches no system connector" in done.stderr
+    done = cli("run", system, "--no-plots", "--output-dir", tmp_path / "o3",
+               "--record", "B.r_in")
+    assert done.returncode == 2
+    assert "'B.r_in' names only inputs (B.r_in): record the outputs that feed them" \
+        in done.stderr
 
 
 # -- 4. units as SSP 1.0 says ------------------------------------------------------------

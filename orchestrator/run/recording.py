@@ -46,6 +46,13 @@ def plan_recording(scenario, system, slaves) -> Recording:
         for pattern in scenario.outputs:
             hits = [c for c in candidates if fnmatchcase(c, pattern)]
             named = [c for c in connectors if fnmatchcase(c, pattern)]
+            inputs = [f"{i}.{v.name}" for i, sl in slaves.items()
+                      for v in sl.model_description.modelVariables if v.causality == "input"
+                      and fnmatchcase(f"{i}.{v.name}", pattern)]
+            if not hits and not named and inputs:
+                raise ScenarioError(
+                    f"{where}: outputs: '{pattern}' names only inputs ({', '.join(inputs[:3])}"
+                    f"{' ...' if len(inputs) > 3 else ''}): record the outputs that feed them")
             if not hits and not named:
                 raise ScenarioError(
                     f"{where}: outputs: '{pattern}' matches no system connector and no "
