@@ -141,3 +141,17 @@ def write_ssd(path: Path, components: dict, connections, connectors=()) -> Path:
 </ssd:System></ssd:SystemStructureDescription>
 """)
     return path
+
+
+def build_pythonfmu(script: Path, dest: Path) -> Path:
+    """`pythonfmu build -f SCRIPT -d DEST`, as a user builds an FMU, in a process of its own:
+    in this one, `pythonfmu` may already be the copy an FMU run here bundled (its
+    resources/pythonfmu, which has no binaries to put in a new FMU)."""
+    import subprocess
+    import sys
+
+    tool = Path(sys.executable).parent / "pythonfmu"
+    done = subprocess.run([str(tool), "build", "-f", str(script), "-d", str(dest)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return Path(dest) / f"{Path(script).stem}.fmu"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, SCENARIOS
+from conftest import ROOT, SCENARIOS, build_pythonfmu
 from robocosim.orchestrator.cli.main import main
 
 SIM2 = SCENARIOS / "sim2_task_space.toml"
@@ -18,11 +18,8 @@ SIM2 = SCENARIOS / "sim2_task_space.toml"
 
 @pytest.fixture(scope="module")
 def foreign_arm(tmp_path_factory):
-    from pythonfmu.builder import FmuBuilder
-
     out = tmp_path_factory.mktemp("foreign")
-    return Path(FmuBuilder.build_FMU(ROOT / "tests" / "fmu_sources" / "ForeignArm.py",
-                                     dest=out))
+    return build_pythonfmu(ROOT / "tests" / "fmu_sources" / "ForeignArm.py", out)
 
 
 def _scenario(tmp_path, fmu, plant=""):

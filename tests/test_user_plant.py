@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, build_pythonfmu
 from robocosim.orchestrator.cli.main import main
 
 EXAMPLE = ROOT / "examples" / "pendulum"
@@ -22,11 +22,9 @@ EXAMPLE = ROOT / "examples" / "pendulum"
 @pytest.fixture(scope="module")
 def example(tmp_path_factory):
     """The example copied to a folder of its own, its FMU built there (as its README)."""
-    from pythonfmu.builder import FmuBuilder
-
     folder = tmp_path_factory.mktemp("pendulum") / "pendulum"
     shutil.copytree(EXAMPLE, folder)
-    FmuBuilder.build_FMU(folder / "MotorPendulum.py", dest=folder)
+    build_pythonfmu(folder / "MotorPendulum.py", folder)
     return folder
 
 
