@@ -9,10 +9,13 @@ tree=$(cd "${1:-$(dirname "$0")/..}" && pwd)
 cd "$tree"
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
+# the same work in every tree: a run's stability margin (issue 20) left out where it exists
+extra=$(.venv/bin/robocosim run --help | grep -q -- --no-margin && echo --no-margin || true)
 best() {
   local b=999 w
   for _ in 1 2 3; do
-    w=$(.venv/bin/robocosim run scenarios/sim2_task_space.toml --no-plots --stop-time "$1" \
+    w=$(.venv/bin/robocosim run scenarios/sim2_task_space.toml --no-plots $extra \
+        --stop-time "$1" \
         --output-dir "$out/run" --overwrite 2>&1 | sed -n 's/.* in \([0-9.]*\) s wall.*/\1/p')
     b=$(python3 -c "print(min($b, $w))")
   done

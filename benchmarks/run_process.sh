@@ -17,11 +17,18 @@ out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 declare -A best
 for t in "${trees[@]}"; do best[$t]=999; done
+# the same work in every tree: since issue 20 a run also measures its stability margin
+# (about 10 s for Simulation 2); --no-margin, where a tree has it, leaves that out
+declare -A extra
+for t in "${trees[@]}"; do
+  extra[$t]=$(cd "$t" && .venv/bin/robocosim run --help | grep -q -- --no-margin \
+              && echo --no-margin || true)
+done
 for _ in $(seq "$n"); do
   for t in "${trees[@]}"; do
     s=$(date +%s.%N)
     (cd "$t" && .venv/bin/robocosim run scenarios/sim2_task_space.toml --no-plots \
-        --output-dir "$out/run" --overwrite >/dev/null)
+        ${extra[$t]} --output-dir "$out/run" --overwrite >/dev/null)
     e=$(date +%s.%N)
     best[$t]=$(python3 -c "print(min(${best[$t]}, $e - $s))")
   done

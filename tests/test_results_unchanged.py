@@ -30,7 +30,7 @@ def test_a_shipped_scenario_gives_its_recorded_results(name, fmus, tmp_path):
         pytest.skip("VendorMotor.fmu not built (no C compiler)")
     out = tmp_path / name
     done = subprocess.run([sys.executable, "-m", "robocosim", "run",
-                           str(SCENARIOS / f"{name}.toml"), "--no-plots",
+                           str(SCENARIOS / f"{name}.toml"), "--no-plots", "--no-margin",
                            "--output-dir", str(out)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     digest = hashlib.sha256((out / "results.csv").read_bytes()).hexdigest()

@@ -107,6 +107,12 @@ def test_a_users_plant_and_law_are_swept(example, tmp_path):
     rows = list(csv.DictReader((out / "runs.csv").open()))
     assert sorted(float(r["step_size"]) for r in rows) == [1e-3, 2e-3]
     assert all(r["status"] == "ok" and r["completed"] == "True" for r in rows)
+    # the verdict reads task error, voltages, currents or a margin: this system has none of
+    # them (its FMU cannot save its state for a margin), so no step is called (un)stable
+    assert all(r["stable"] == "" for r in rows)
+    head = json.loads((out / "max_stable_step.json").read_text())["configurations"][0]
+    assert head["threshold_verdict"] == "not judged" and head["max_stable_step"] is None
+    assert head["limited_by"].startswith("not judged: the run has none of the signals")
 
 
 def test_a_users_plant_and_law_run_from_python(example, tmp_path):

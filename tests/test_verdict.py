@@ -138,3 +138,16 @@ def test_a_robustness_criterion_is_met_only_by_a_stable_run(fmus, tmp_path):
     assert all(r["stable"] in (False, "False") for r in rows)
     margin, = result["margins"]
     assert margin["margin"] == "< 0.95" and margin["limited_by"].startswith("stable: ")
+
+
+def test_a_system_without_the_verdicts_signals_is_judged_by_its_margin_alone():
+    """A plant of one's own (no task error, voltages or currents): a measured margin > 0 is
+    a stable loop, <= 0 an unstable one; with no margin the run is not judged, never
+    called stable or unstable on no evidence."""
+    from robocosim.orchestrator.outputs.verdict import judge
+
+    done = {"completed": True, "stop_reason": "completed"}
+    assert judge({**done, "stability_margin": 3.0}).stable is True
+    assert judge({**done, "stability_margin": -3.0}).stable is False
+    verdict = judge({**done, "margin_error": "not applicable: FMU cannot get its state"})
+    assert verdict.stable is None and "none of the signals" in verdict.reason

@@ -152,8 +152,12 @@ def judge(m: dict, thresholds: Thresholds = Thresholds()) -> Verdict:
         return Verdict(None, "the run ends before 50 ms: its current loop is judged after "
                        "the first 50 ms", "max_current_error_after_50ms_A")
     if not has_task and not has_currents and m.get("max_voltage_V") in (None, ""):
+        if margin is not None:  # any system: a kick that dies out is a stable loop
+            return Verdict(True, f"stability margin {_g(margin)} 1/s > 0 (no thresholds "
+                           "apply: the run has no task error, voltages or currents)",
+                           "stability_margin", margin, 0.0)
         return Verdict(None, "the run has none of the signals the verdict reads (task "
-                       "error, voltages, currents)")
+                       "error, voltages, currents) and no stability margin")
     met = ", ".join(f"{label} {_g(_number(m[key]))} {unit} <= {limit:g} {unit}"
                     for key, label, unit, limit in thresholds.checks()
                     if _number(m.get(key)) is not None)

@@ -339,11 +339,13 @@ def bracket(rows: list[dict], stable: Stability):
     for r in rows:
         if r.get("phase") == "root":  # the margin alone: no verdict of the thresholds
             continue
-        by_step.setdefault(float(r["step_size"]), []).append(stable(r))
+        # True, False, or None: not judged (neither stable nor unstable: it brackets nothing)
+        by_step.setdefault(float(r["step_size"]), []).append(stable.judge(r).stable)
     steps = sorted(by_step)
-    unstable = [h for h in steps if not all(by_step[h])]
+    unstable = [h for h in steps if False in by_step[h]]
     h_u = unstable[0] if unstable else None
-    below = [h for h in steps if all(by_step[h]) and (h_u is None or h < h_u)]
+    below = [h for h in steps if all(v is True for v in by_step[h])
+             and (h_u is None or h < h_u)]
     return (below[-1] if below else None), h_u
 
 
@@ -713,10 +715,14 @@ def write_summary(out: Path, plan, all_rows: list[dict], result: dict, stable, t
         errors = [r["error"] for r in mine if r["status"] == "error"]
         if len(errors) == len(mine):  # every run refused: say why, not "< h_min"
             verdict, hs, hu = "n/a: " + errors[0][:70], None, None
+        elif hs is None and hu is None:  # no run judged stable or unstable: no bracket
+            verdict = "not judged"
         else:
             verdict = (f"< {min(plan.step_sizes):g}" if hs is None else
                        (f">= {hs:g}" if hu is None else f"{hs:.4g}"))
         headline, text, limited_by = heads[c]
+        if verdict == "not judged" and headline is None:
+            limited_by = f"not judged: {stable.judge(mine[0]).reason}"
         rows.append({"configuration": config_label(c), "max_stable_step": headline,
                      "max_stable_step_text": text, "limited_by": limited_by,
                      "margin_root_s": b["root"],
