@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import re
+import shutil
 import sys
 import tempfile
 import traceback
@@ -62,8 +63,55 @@ class CompilerMissing(BuildError):
     """A C FMU cannot be built here: there is no C compiler."""
 
 
+def all_names() -> list[str]:
+    """Every FMU robocosim builds (the FMI 3.0 one only with pythonfmu3 installed)."""
+    return [*SOURCES, *C_SOURCES, *SOURCES3]
+
+
 def default_build_dir() -> Path:
-    return HERE / "build"
+    """Where `robocosim build` writes and the shipped systems read their FMUs: in a
+    checkout ``fmus/build/``; installed, the per-user cache, in a folder keyed by the
+    digest of every FMU's sources and by the Python and platform (locations.py), so an
+    upgrade or another Python never reads FMUs built from other sources."""
+    from robocosim.locations import cache_root, is_checkout, platform_tag
+
+    if is_checkout():
+        return HERE / "build"
+    h = hashlib.sha256()
+    for name in all_names():
+        h.update(f"{name}={source_digest(name)};".encode())
+    return cache_root() / "fmus" / f"{platform_tag()}-{h.hexdigest()[:16]}"
+
+
+def build_hint(fmu: Path) -> str:
+    """How to build the missing `fmu`, when it is one of robocosim's ("" otherwise)."""
+    fmu = Path(fmu)
+    if fmu.suffix != ".fmu" or fmu.stem not in all_names():
+        return ""
+    folder, sources = fmu.parent, fmu.parent.parent
+    if folder.resolve() == default_build_dir().resolve():
+        return "build it with `robocosim build`"
+    if (sources / "build.py").is_file() or (sources / SOURCES["Motor"]).is_file():
+        return f"build it with `robocosim build --sources {shown(sources)} --out {shown(folder)}`"
+    return f"build it with `robocosim build --out {shown(folder)}`"
+
+
+def build_on_demand(fmu: Path, log=print) -> bool:
+    """Build the missing `fmu` when it is one of robocosim's own FMUs in the default
+    build folder (installed: the cache); False when it is not such an FMU."""
+    fmu = Path(fmu)
+    if fmu.suffix != ".fmu" or fmu.stem not in all_names() \
+            or fmu.parent.resolve() != default_build_dir().resolve():
+        return False
+    import fcntl
+
+    out = _output_folder(fmu.parent)
+    with open(out / ".build.lock", "w") as lock:  # one builder at a time (sweep workers)
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not fmu.is_file():
+            log(f"robocosim: {fmu.name} is not built yet: building it into {out} (once)")
+            build_fmu(fmu.stem, out, log=lambda m: None)
+    return True
 
 
 def shown(path: Path) -> str:
@@ -305,7 +353,11 @@ def build_fmu(name: str, out_dir: Path, force: bool = False, log=print,
             if why:  # --force cannot rebuild it; the one there is built from these sources
                 log(f"{target}: up to date, not rebuilt: {why}")
                 return target
-    if name in C_SOURCES:
+    twin = None if force else _built_twin(name, digest, target)
+    if twin is not None:  # the same sources built before: a copy is that build
+        shutil.copyfile(twin, target.with_suffix(".fmu.part"))
+        target.with_suffix(".fmu.part").replace(target)
+    elif name in C_SOURCES:
         _build_c(name, target, digest, sources)
     else:
         _build_python(name, target, digest, sources, fmi3=name in SOURCES3)
@@ -317,9 +369,26 @@ def build_fmu(name: str, out_dir: Path, force: bool = False, log=print,
         raise BuildError(f"{target}: fmpy validate found {len(problems)} problem(s): "
                          + "; ".join(problems))
     _record_sha256(target)
-    log(f"{target}: {altered}: rebuilt and validated" if altered
-        else f"{target}: built and validated")
+    if twin is not None:
+        log(f"{target}: copied from {twin} (built from the same sources) and validated")
+    else:
+        log(f"{target}: {altered}: rebuilt and validated" if altered
+            else f"{target}: built and validated")
     return target
+
+
+def _built_twin(name: str, digest: str, target: Path) -> Path | None:
+    """An FMU of the default build folder built from the same sources (digest) and
+    confirmed as the build's own file, when `target` is elsewhere; else None."""
+    try:
+        twin = default_build_dir() / f"{name}.fmu"
+    except OSError:
+        return None
+    if twin.resolve() == Path(target).resolve() or not twin.is_file():
+        return None
+    if built_digest(twin) != digest or not_the_built_file(twin):
+        return None
+    return twin
 
 
 def _build_c(name: str, target: Path, digest: str, sources: Path = HERE) -> None:

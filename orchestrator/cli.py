@@ -565,9 +565,11 @@ def make_parser() -> argparse.ArgumentParser:
 
     b = command("build", "build the FMUs from fmus/ and validate them",
                 "Build the FMUs of fmus/ (pythonfmu, and the C vendor FMU with gcc) into "
-                "fmus/build/, validate them, and compile the native stepper.",
+                "fmus/build/ of a checkout, or the per-user cache of an installed robocosim "
+                "(docs/install.md), validate them, and compile the native stepper.",
                 "exit codes: 0 built, 2 a build failed (one line says which)")
-    b.add_argument("--out", type=Path, default=None, help="output folder (default fmus/build)")
+    b.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: fmus/build in a checkout, else the cache)")
     b.add_argument("--sources", type=Path, default=None,
                    help="folder of FMU sources laid out as fmus/ (default: robocosim's fmus/)")
     b.add_argument("--force", action="store_true", help="rebuild even when up to date")
@@ -721,7 +723,9 @@ def make_parser() -> argparse.ArgumentParser:
     c.add_argument("scenario", type=Path, help="the scenario file (.toml)")
     c.set_defaults(func=_check)
 
+    from .examples import add_parser as add_examples
     from .report import add_parser as add_report  # issue 11: robustness and report
+    add_examples(sub, common)
     from .studies.robustness_cli import add_parser as add_robustness
     add_robustness(sub, common)
     add_report(sub, common)

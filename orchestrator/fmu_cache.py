@@ -11,7 +11,8 @@ edited or rebuilt FMU is unpacked afresh. A cached copy is checked against the m
 written when it was unpacked (every file's size and mtime): one an FMU has written into
 is unpacked again. Copies are made in a temporary folder and renamed into place, so
 two processes never see half a copy. The cache lives in ``$ROBOCOSIM_FMU_CACHE``
-(default ``~/.cache/robocosim/fmus``; ``off`` turns it off) and keeps the newest
+(default ``<user cache>/unpacked``, locations.py: ``~/.cache/robocosim/unpacked`` or
+``$ROBOCOSIM_CACHE/unpacked``; ``off`` turns it off) and keeps the newest
 ``KEEP`` FMUs. Without a usable cache folder an FMU is unzipped as before.
 """
 
@@ -32,7 +33,11 @@ def cache_root() -> Path | None:
     where = os.environ.get("ROBOCOSIM_FMU_CACHE", "")
     if where.strip().lower() == "off":
         return None
-    return Path(where) if where.strip() else Path.home() / ".cache" / "robocosim" / "fmus"
+    if where.strip():
+        return Path(where)
+    from robocosim.locations import cache_root as user_cache
+
+    return user_cache() / "unpacked"  # beside the built FMUs ($ROBOCOSIM_CACHE moves both)
 
 
 def _manifest(folder: Path) -> dict:

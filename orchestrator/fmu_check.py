@@ -10,6 +10,7 @@ read) is beyond :data:`MAX_MODEL_DESCRIPTION_BYTES` or :data:`MAX_ARCHIVE_BYTES`
 
 from __future__ import annotations
 
+import sys
 import zipfile
 from pathlib import Path, PurePosixPath
 
@@ -108,10 +109,17 @@ def _check_fmu(path: Path) -> object:
     from fmpy import read_model_description
 
     if not path.exists():
-        from robocosim.fmus.build import why_not_built
+        from robocosim.fmus.build import BuildError, build_hint, build_on_demand, why_not_built
 
         why = why_not_built(path)  # e.g. a C FMU skipped for want of a compiler
-        raise FmuError(f"{path}: FMU file not found" + (f"; {why}" if why else ""))
+        try:  # robocosim's own FMU in its default build folder (installed: the cache)
+            built = not why and build_on_demand(path, log=_say)
+        except BuildError as err:
+            raise FmuError(f"{path}: FMU file not found and cannot be built: {err}") from None
+        if not built:
+            hint = build_hint(path)
+            raise FmuError(f"{path}: FMU file not found" + (f"; {why}" if why else "")
+                           + (f"; {hint}" if hint and not why else ""))
     if path.is_dir():
         raise FmuError(f"{path}: is a folder, expected an .fmu file")
     names = _check_zip(path)
@@ -139,3 +147,7 @@ def _check_fmu(path: Path) -> object:
         raise FmuError(f"{path}: no binary for this platform ({folder}); "
                        f"the FMU has: {', '.join(found) or 'none'}")
     return md
+
+
+def _say(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)

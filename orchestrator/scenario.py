@@ -66,6 +66,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from robocosim.locations import scenarios_dir, shipped_fmu
+
 from .energy import ECCO_KEYS, check_settings
 from .errors import ScenarioError
 from .slave import close_matches
@@ -340,8 +342,31 @@ def _check_section(path, text, section: str, table: dict) -> None:
                                 f"got {type(value).__name__} {value!r}")
 
 
+def shipped_scenario(name: str) -> Path | None:
+    """The shipped scenario `name` (a bare name such as ``sim2_task_space``), or None when
+    `name` is a path (a folder, a suffix) or no shipped scenario has that name."""
+    if not name or Path(name).name != name or Path(name).suffix or name in (".", ".."):
+        return None
+    shipped = scenarios_dir() / f"{name}.toml"
+    return shipped if shipped.is_file() else None
+
+
+def shipped_names() -> list[str]:
+    return sorted(p.stem for p in scenarios_dir().glob("*.toml"))
+
+
 def load_scenario(path) -> Scenario:
+    """A scenario file; a bare name that is no file here is the shipped scenario of that
+    name (``robocosim run sim2_task_space``): a file of the name, as typed, comes first."""
     path = Path(path)
+    if not path.exists():
+        shipped = shipped_scenario(str(path))
+        if shipped is not None:
+            path = shipped
+        elif Path(str(path)).name == str(path) and not path.suffix:
+            raise ScenarioError(f"{path}: no such scenario file, and no shipped scenario of "
+                                f"that name (shipped: {', '.join(shipped_names())}; "
+                                "`robocosim examples` lists them)")
     try:
         text = path.read_bytes().decode("utf-8").removeprefix("\ufeff")  # TOML is UTF-8
     except UnicodeDecodeError as err:
@@ -435,7 +460,8 @@ def load_scenario(path) -> Scenario:
         start_values=dict(data.get("start_values", {})),
         output_variables=list(out.get("variables", [])),
         record_every=int(out.get("record_every", 1)),
-        replace={k: str((path.parent / v).resolve()) for k, v in data.get("replace", {}).items()},
+        replace={k: str(shipped_fmu((path.parent / v).resolve()))
+                 for k, v in data.get("replace", {}).items()},
         ports=ports,
         coupling=sim.get("coupling", "zoh"),
         step_rejection=sim.get("step_rejection", False),

@@ -540,7 +540,9 @@ def _component_source(src: _Source, source: str, where: str) -> Path:
     path = (src.base / relative).resolve()
     if src.tmp is not None and not path.is_relative_to(Path(src.tmp.name).resolve()):
         raise SystemError_(f"{where}: source '{source}' escapes the .ssp archive")
-    return path
+    from robocosim.locations import shipped_fmu
+
+    return shipped_fmu(path)  # installed: the shipped fmus/build/ is the FMU cache
 
 
 def _check_endpoints(connections, components, declarations, where) -> None:

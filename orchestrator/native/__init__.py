@@ -55,7 +55,18 @@ class _Call(ctypes.Structure):
 
 def library_path() -> Path:
     digest = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:12]
-    return HERE / "_build" / f"librcstepper-{digest}.so"
+    return build_dir() / f"librcstepper-{digest}.so"
+
+
+def build_dir() -> Path:
+    """Where the compiled libraries go: ``_build/`` here in a checkout; installed, the
+    per-user cache (``<cache>/native/<python-platform>-<digest of the C sources>``), never
+    the install, which may be read-only (locations.py)."""
+    from robocosim.locations import is_checkout, keyed_cache_dir
+
+    if is_checkout():
+        return HERE / "_build"
+    return keyed_cache_dir("native", [SOURCE, LOOP_SOURCE])
 
 
 def build(force: bool = False) -> Path | None:
@@ -213,7 +224,7 @@ def loop_path() -> Path:
 
     digest = hashlib.sha256(LOOP_SOURCE.read_bytes()
                             + sysconfig.get_config_var("EXT_SUFFIX").encode()).hexdigest()[:12]
-    return HERE / "_build" / f"rcloop-{digest}.so"
+    return build_dir() / f"rcloop-{digest}.so"
 
 
 def build_loop(force: bool = False) -> tuple[Path | None, str]:
