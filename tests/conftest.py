@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import shutil
+import signal
 from pathlib import Path
 
 import pytest
@@ -38,6 +39,14 @@ requires_native_stepper = pytest.mark.skipif(bool(_missing_native_stepper()),
                                              reason=_missing_native_stepper() or "-")
 #: the steppers a test runs with: python always, native when it could be built
 STEPPERS = ["python", pytest.param("native", marks=requires_native_stepper)]
+
+
+def default_sigint() -> None:
+    """A child's SIGINT disposition set to the default before it starts (Popen's
+    preexec_fn), so that Python installs its Ctrl-C handler in it: a shell without job
+    control starts a background job (`cmd &`, nohup) with SIGINT ignored, the child
+    inherits that, and a Ctrl-C test's signal would then do nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def requires_tool(name: str, package: str | None = None):

@@ -17,7 +17,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from conftest import ROOT, SCENARIOS
+from conftest import ROOT, SCENARIOS, default_sigint
 from robocosim.orchestrator import budget, fmu_check
 from robocosim.orchestrator.cli import main
 from robocosim.orchestrator.errors import FmuError, ScenarioError
@@ -62,7 +62,8 @@ def _start_run(tmp_path, out, *extra, scenario=SIM2):
     proc = subprocess.Popen(
         [sys.executable, "-m", "robocosim.orchestrator.cli", "run", str(scenario),
          "--stop-time", "100", "--output-dir", str(out), "--no-plots", "--progress", *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path,
+        preexec_fn=default_sigint)  # Ctrl-C reaches it however the suite was started
     return proc, tmp
 
 

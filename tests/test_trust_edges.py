@@ -7,7 +7,7 @@ import os
 import re
 
 import pytest
-from conftest import SCENARIOS
+from conftest import SCENARIOS, default_sigint
 from robocosim.orchestrator import run_folder
 from robocosim.orchestrator.cli import main, make_parser
 from robocosim.orchestrator.run_folder import LOCK_NAME, FolderBusy, FolderLock
@@ -419,7 +419,8 @@ def test_sigterm_on_a_sweep_says_one_line_and_keeps_the_rows(fmus, tmp_path, sig
         [sys.executable, "-m", "robocosim.orchestrator.cli", "sweep", str(SIM2),
          "--step-sizes", "1e-4,1.1e-4,1.2e-4,1.3e-4,1.4e-4,1.5e-4", "--stop-time", "0.3",
          "--no-margin", "--no-bisect", "--workers", "1", "--output-dir", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path,
+        preexec_fn=default_sigint)  # Ctrl-C reaches it however the suite was started
     seen, end = b"", time.monotonic() + 120
     while b"runs: 1 of " not in seen and time.monotonic() < end:
         if select.select([proc.stderr], [], [], 0.2)[0]:
