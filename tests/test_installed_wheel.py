@@ -1,7 +1,7 @@
 """robocosim as a user installs it: the wheel, not editable, in a fresh venv.
 
-SLOW (about a minute and a half, most of it pip; marked ``installed``, deselect with
-``-m "not installed"``): builds the wheel of this checkout, installs it into a new venv
+SLOW (3.5 minutes on 2 busy cores, a third of it pip; marked ``installed``, deselect
+with ``-m "not installed"``): builds the wheel of this checkout, installs it into a new venv
 with the locked dependencies (requirements-lock.txt, so the results can be compared
 number for number), and from an empty folder runs what docs/install.md promises: a
 shipped scenario by its bare name, the list and an edited copy of the examples, and a
@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -47,8 +48,14 @@ def _snapshot(folder: Path) -> dict:
 class Installed:
     def __init__(self, tmp: Path):
         self.tmp = tmp
+        # built from a copy of the sources: setuptools would write build/ and *.egg-info
+        # into the checkout, and a stale build/lib there would go into the wheel
+        src = tmp / "src"
+        shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+            ".git", ".venv", "build", "_build", "out", "results", "*.egg-info", "__pycache__",
+            ".pytest_cache", ".ruff_cache"))
         wheels = tmp / "wheel"
-        _ok([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", wheels, ROOT])
+        _ok([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", wheels, src])
         (wheel,) = wheels.glob("robocosim-*.whl")
         venv = tmp / "venv"
         _ok([sys.executable, "-m", "venv", venv])
