@@ -73,7 +73,7 @@ def default_build_dir() -> Path:
     checkout ``fmus/build/``; installed, the per-user cache, in a folder keyed by the
     digest of every FMU's sources and by the Python and platform (locations.py), so an
     upgrade or another Python never reads FMUs built from other sources."""
-    from robocosim.locations import cache_root, is_checkout, platform_tag
+    from robocosim.orchestrator.common.locations import cache_root, is_checkout, platform_tag
 
     if is_checkout():
         return HERE / "build"
@@ -81,6 +81,19 @@ def default_build_dir() -> Path:
     for name in all_names():
         h.update(f"{name}={source_digest(name)};".encode())
     return cache_root() / "fmus" / f"{platform_tag()}-{h.hexdigest()[:16]}"
+
+
+def shipped_fmu(path: Path) -> Path:
+    """`path`, or, in an installed robocosim, its place in the FMU cache when it lies in
+    the package's own ``fmus/build/``, where the shipped SSDs and scenarios name their
+    FMUs and which robocosim never writes to (so no FMU of a user's can be there)."""
+    from robocosim.orchestrator.common.locations import is_checkout, shipped_build_dir
+
+    path = Path(path)
+    build = shipped_build_dir()
+    if is_checkout() or not path.is_relative_to(build):
+        return path
+    return default_build_dir() / path.relative_to(build)
 
 
 def build_hint(fmu: Path) -> str:

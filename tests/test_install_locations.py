@@ -13,11 +13,10 @@ import sys
 import pytest
 from conftest import ROOT, SCENARIOS
 from robocosim.fmus import build
-from robocosim.orchestrator.cli import main
-from robocosim.orchestrator.errors import ScenarioError
-from robocosim.orchestrator.scenario import load_scenario
-
-from robocosim import locations
+from robocosim.orchestrator.cli.main import main
+from robocosim.orchestrator.common import locations
+from robocosim.orchestrator.common.errors import ScenarioError
+from robocosim.orchestrator.system.scenario import load_scenario
 
 
 @pytest.fixture
@@ -40,21 +39,21 @@ def test_the_user_cache_is_xdg_unless_robocosim_cache_says_where(monkeypatch, tm
 def test_a_checkout_builds_into_fmus_build_as_before():
     assert locations.is_checkout() and locations.root() == ROOT
     assert build.default_build_dir() == ROOT / "fmus" / "build"
-    assert locations.shipped_fmu(ROOT / "fmus" / "build" / "Motor.fmu") == \
+    assert build.shipped_fmu(ROOT / "fmus" / "build" / "Motor.fmu") == \
         ROOT / "fmus" / "build" / "Motor.fmu"
 
 
 def test_installed_the_shipped_fmus_are_read_from_the_cache_and_no_other_path(
         installed_layout, tmp_path):
-    from robocosim.orchestrator.native import build_dir, library_path, loop_path
+    from robocosim.orchestrator.core.native import build_dir, library_path, loop_path
 
     cache_dir = build.default_build_dir()
     assert cache_dir.parent == installed_layout / "fmus"
     assert cache_dir.name.startswith(locations.platform_tag() + "-")
-    assert locations.shipped_fmu(locations.shipped_build_dir() / "Motor.fmu") == \
+    assert build.shipped_fmu(locations.shipped_build_dir() / "Motor.fmu") == \
         cache_dir / "Motor.fmu"
     theirs = tmp_path / "fmus" / "build" / "Motor.fmu"  # a user's folder of the same shape
-    assert locations.shipped_fmu(theirs) == theirs
+    assert build.shipped_fmu(theirs) == theirs
     assert build_dir().parent == installed_layout / "native"
     assert library_path().parent == loop_path().parent == build_dir()
 
@@ -71,9 +70,9 @@ def test_the_cache_key_changes_with_a_source(tmp_path):
 
 def test_installed_a_missing_shipped_fmu_is_built_on_demand_into_the_cache(
         installed_layout, capsys):
-    from robocosim.orchestrator.fmu_check import check_fmu
+    from robocosim.orchestrator.core.fmu_check import check_fmu
 
-    path = locations.shipped_fmu(locations.shipped_build_dir() / "TwoLinkArm.fmu")
+    path = build.shipped_fmu(locations.shipped_build_dir() / "TwoLinkArm.fmu")
     assert not path.exists()
     md = check_fmu(path)
     assert md.modelName == "TwoLinkArm" and path.is_file()

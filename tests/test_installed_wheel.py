@@ -94,7 +94,7 @@ def installed(tmp_path_factory, fmus) -> Installed:
 
 def _checkout(*args, cwd: Path) -> subprocess.CompletedProcess:
     cwd.mkdir(parents=True, exist_ok=True)
-    return _ok([sys.executable, "-m", "robocosim.orchestrator.cli", *args], cwd=cwd)
+    return _ok([sys.executable, "-m", "robocosim", *args], cwd=cwd)
 
 
 def test_installed_runs_a_shipped_scenario_by_name_from_an_empty_folder_as_the_checkout(
@@ -146,7 +146,7 @@ def test_installed_examples_list_copy_and_a_quick_reproduce_equal_the_checkouts(
                    "`robocosim build --sources ex/fmus --out ex/fmus/build`" in missing.stderr
         run("build", "--sources", "ex/fmus", "--out", "ex/fmus/build", cwd=work)
         done = _sh([*((installed.python.parent / "robocosim",) if who == "installed" else
-                      (sys.executable, "-m", "robocosim.orchestrator.cli")),
+                      (sys.executable, "-m", "robocosim")),
                     "reproduce", "--scenarios", "ex/scenarios", "--output-dir", "rep"],
                    cwd=work, env=installed.env if who == "installed" else None)
         assert done.returncode in (0, 1), done.stderr  # 1: a claim fails on 0.2 s runs

@@ -21,9 +21,9 @@ from robocosim.models.kinematics import fkine_xy, jacobian_entries
 from robocosim.models.motor import MotorParameters
 from scipy.integrate import solve_ivp
 
-from ..errors import ScenarioError, SimulationError
-from ..scenario import Scenario
-from ..system import read_system
+from ..common.errors import ScenarioError, SimulationError
+from ..system.scenario import Scenario
+from ..system.ssd import read_system
 
 RTOL, ATOL = 1e-10, 1e-12
 DIVERGED = 1e4  # |state| or |command| beyond this: the loop has diverged
@@ -73,7 +73,7 @@ def plant_system(sc: Scenario):
     (python_controller.py)."""
     system = read_system(sc.system)
     if sc.controller_replaces:
-        from ..python_controller import python_controller_in_place
+        from ..system.python_controller import python_controller_in_place
 
         system = python_controller_in_place(system, sc.controller_replaces,
                                             str(sc.path or "scenario"))
@@ -127,7 +127,10 @@ class ReferenceLoop:
         self.controller = None
         if sc.controller:
             self.h = sc.step_size * sc.controller_decimation()
-            self.controller = make_controller(sc.controller, self.h, sc.controller_parameters)
+            # the true arm this model runs is the controller's plant, as in the run
+            self.controller = make_controller(sc.controller, self.h, sc.controller_parameters,
+                                              {"link_lengths": (arm_p.l1, arm_p.l2)},
+                                              sc.base_dir)
             if sc.initial_from_controller:  # for the arm this model runs (as execution.py)
                 lengths = (arm_p.l1, arm_p.l2)
                 if sc.link_lengths_given and tuple(sc.link_lengths) != lengths:
@@ -248,12 +251,12 @@ def cosim_plant(sc: Scenario) -> Scenario:
     the controller's initial state, the scenario's), typed: the plant the co-simulation
     runs, as `robocosim run --reference` takes it from the run (its FMUs are loaded to
     learn them, and freed)."""
-    from ..execution import Execution
+    from ..run.execution import Execution
 
     ex = Execution(sc, (), logging_on=False, stepper="python")
     try:
         ex._instantiate()
-        ex._check_initial_state()
+        ex.check_plant()
         values = ex._start_values()
     finally:
         ex._free()

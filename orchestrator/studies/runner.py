@@ -7,8 +7,8 @@ from __future__ import annotations
 import os
 import sys
 
-from ..errors import ScenarioError
-from .table import AXES
+from ..common.errors import ScenarioError
+from ..outputs.run_table import AXES
 
 
 class Progress:
