@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import hashlib
 import re
-import shutil
 import sys
 import tempfile
 import traceback
@@ -366,11 +365,7 @@ def build_fmu(name: str, out_dir: Path, force: bool = False, log=print,
             if why:  # --force cannot rebuild it; the one there is built from these sources
                 log(f"{target}: up to date, not rebuilt: {why}")
                 return target
-    twin = None if force else _built_twin(name, digest, target)
-    if twin is not None:  # the same sources built before: a copy is that build
-        shutil.copyfile(twin, target.with_suffix(".fmu.part"))
-        target.with_suffix(".fmu.part").replace(target)
-    elif name in C_SOURCES:
+    if name in C_SOURCES:
         _build_c(name, target, digest, sources)
     else:
         _build_python(name, target, digest, sources, fmi3=name in SOURCES3)
@@ -382,26 +377,9 @@ def build_fmu(name: str, out_dir: Path, force: bool = False, log=print,
         raise BuildError(f"{target}: fmpy validate found {len(problems)} problem(s): "
                          + "; ".join(problems))
     _record_sha256(target)
-    if twin is not None:
-        log(f"{target}: copied from {twin} (built from the same sources) and validated")
-    else:
-        log(f"{target}: {altered}: rebuilt and validated" if altered
-            else f"{target}: built and validated")
+    log(f"{target}: {altered}: rebuilt and validated" if altered
+        else f"{target}: built and validated")
     return target
-
-
-def _built_twin(name: str, digest: str, target: Path) -> Path | None:
-    """An FMU of the default build folder built from the same sources (digest) and
-    confirmed as the build's own file, when `target` is elsewhere; else None."""
-    try:
-        twin = default_build_dir() / f"{name}.fmu"
-    except OSError:
-        return None
-    if twin.resolve() == Path(target).resolve() or not twin.is_file():
-        return None
-    if built_digest(twin) != digest or not_the_built_file(twin):
-        return None
-    return twin
 
 
 def _build_c(name: str, target: Path, digest: str, sources: Path = HERE) -> None:
