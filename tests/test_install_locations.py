@@ -117,3 +117,17 @@ def test_examples_lists_and_copies_the_shipped_files_and_never_overwrites(tmp_pa
                  "--no-plots", "--output-dir", "o"]) == 2
     assert "ex/fmus/build/Motor.fmu: FMU file not found; build it with `robocosim build " \
            "--sources ex/fmus --out ex/fmus/build`" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["sweep", "robustness"])
+def test_a_study_takes_the_shipped_scenario_by_name_as_its_path(command, tmp_path, monkeypatch):
+    """A study hands its SCENARIO to workers and keys: the bare name becomes the shipped
+    file's path at the command line (before: 'scenario file not found' in every run)."""
+    from robocosim.orchestrator.cli.main import make_parser
+
+    monkeypatch.chdir(tmp_path)
+    args = make_parser().parse_args([command, "sim2_task_space", "--step-sizes", "1e-4", "--output-dir", "o"])
+    assert args.scenario == SCENARIOS / "sim2_task_space.toml"
+    (tmp_path / "sim2_task_space").mkdir()  # a folder of that name here: what was typed
+    args = make_parser().parse_args([command, "sim2_task_space", "--step-sizes", "1e-4", "--output-dir", "o"])
+    assert str(args.scenario) == "sim2_task_space"

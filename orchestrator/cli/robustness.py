@@ -9,6 +9,7 @@ from pathlib import Path
 
 from ..common.errors import ScenarioError
 from ..common.typed_text import option_float, option_int
+from ..system.scenario import scenario_argument
 
 DESCRIPTION = """\
 Robustness against the communication step, on Dask (resumable, one row per run in
@@ -37,7 +38,8 @@ def add_parser(sub, common) -> None:
                             "communication step, on Dask",
                        description=DESCRIPTION, epilog=EXIT_CODES,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("scenario", type=Path, help="the scenario (TOML) every run starts from")
+    p.add_argument("scenario", type=scenario_argument,
+                   help="the scenario (TOML, or a shipped one's name) every run starts from")
     p.add_argument("--step-sizes", required=True,
                    help="communication steps [s], comma-separated, e.g. 1e-4,2e-4")
     p.add_argument("--vary", action="append", metavar="NAME=LO:HI",

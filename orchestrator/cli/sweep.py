@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from pathlib import Path
 
 from ..common.errors import RobocosimError
 from ..common.typed_text import option_float, option_int
+from ..system.scenario import scenario_argument
 from .common import (
     EXIT_INTERRUPTED,
     EXIT_SIGTERM,
@@ -158,7 +158,8 @@ def add_parser(sub, common, command) -> None:
                              "on Dask, with the maximum stable step",
                         description=SWEEP_DESCRIPTION, epilog=SWEEP_EXIT_CODES,
                         formatter_class=argparse.RawDescriptionHelpFormatter)
-    sw.add_argument("scenario", type=Path, help="the scenario (TOML) every run starts from")
+    sw.add_argument("scenario", type=scenario_argument,
+                    help="the scenario (TOML, or a shipped one's name) every run starts from")
     sw.add_argument("--step-sizes", required=True,
                     help="communication steps [s], comma-separated, e.g. 1e-4,2e-4; each "
                          "finite, > 0 and not longer than the run; the controller samples "

@@ -437,6 +437,14 @@ def shipped_scenario(name: str) -> Path | None:
     return shipped if shipped.is_file() else None
 
 
+def scenario_argument(text: str) -> Path:
+    """A command line's SCENARIO: the path as typed, or the shipped scenario when it is a
+    bare name that names no file here (studies keep the path: their workers load it)."""
+    path = Path(text)
+    shipped = None if path.exists() else shipped_scenario(text)
+    return shipped or path
+
+
 def shipped_names() -> list[str]:
     return sorted(p.stem for p in scenarios_dir().glob("*.toml"))
 
