@@ -126,8 +126,9 @@ def test_a_study_takes_the_shipped_scenario_by_name_as_its_path(command, tmp_pat
     from robocosim.orchestrator.cli.main import make_parser
 
     monkeypatch.chdir(tmp_path)
-    args = make_parser().parse_args([command, "sim2_task_space", "--step-sizes", "1e-4", "--output-dir", "o"])
+    argv = [command, "sim2_task_space", "--step-sizes", "1e-4", "--output-dir", "o"]
+    args = make_parser().parse_args(argv)
     assert args.scenario == SCENARIOS / "sim2_task_space.toml"
     (tmp_path / "sim2_task_space").mkdir()  # a folder of that name here: what was typed
-    args = make_parser().parse_args([command, "sim2_task_space", "--step-sizes", "1e-4", "--output-dir", "o"])
+    args = make_parser().parse_args(argv)
     assert str(args.scenario) == "sim2_task_space"
