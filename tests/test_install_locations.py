@@ -103,7 +103,8 @@ def test_examples_lists_and_copies_the_shipped_files_and_never_overwrites(tmp_pa
     assert main(["examples", "--copy", "ex"]) == 0
     assert "robocosim build --sources ex/fmus --out ex/fmus/build" in capsys.readouterr().out
     for src in [*SCENARIOS.rglob("*.toml"), *SCENARIOS.rglob("*.ssd"),
-                ROOT / "fmus" / "motor_fmu.py", ROOT / "fmus" / "c" / "fmi2_cs_skeleton.c"]:
+                ROOT / "fmus" / "motor_fmu.py", ROOT / "fmus" / "c" / "fmi2_cs_skeleton.c",
+                *(ROOT / "examples" / "pendulum").glob("*.[pt]*")]:
         rel = src.relative_to(ROOT)
         assert (tmp_path / "ex" / rel).read_bytes() == src.read_bytes(), rel
     assert not (tmp_path / "ex" / "fmus" / "build.py").exists()  # the build's, not a source

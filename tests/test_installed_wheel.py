@@ -110,6 +110,14 @@ def test_installed_runs_a_shipped_scenario_by_name_from_an_empty_folder_as_the_c
     assert len(ours.splitlines()) == 1 + 2001  # the header, t = 0, 1e-4, ..., 0.2 s
     for png in ("task_space_path.png", "voltages.png"):
         assert (tmp_path / "empty" / "out" / png).stat().st_size > 0
+    # the Python API, installed, from the empty folder: the same run, the same numbers
+    api = _ok([installed.python, "-c", "import robocosim; "
+               "r = robocosim.run('sim2_task_space', stop_time=0.2); "
+               "print(repr(float(r['x'][-1])), repr(float(r['i2'][-1])), r.verdict)"],
+              cwd=tmp_path / "empty", env=installed.env).stdout.split()
+    header, *_, last = ours.decode().splitlines()
+    row = dict(zip([h.strip('"') for h in header.split(",")], last.split(",")))
+    assert [float(api[0]), float(api[1])] == [float(row["x"]), float(row["i2"])]
     # the FMUs it ran were built into the cache, in a folder keyed by Python/platform
     # and the digest of the sources, and only those it needed
     built = sorted(installed.cache.glob("fmus/*/*.fmu"))
@@ -151,6 +159,14 @@ def test_installed_examples_list_copy_and_a_quick_reproduce_equal_the_checkouts(
                    cwd=work, env=installed.env if who == "installed" else None)
         assert done.returncode in (0, 1), done.stderr  # 1: a claim fails on 0.2 s runs
         outputs[who] = work / "rep"
+    # the system of one's own in the copy: its FMU built with pythonfmu where it is, as its
+    # README says, then run by the installed robocosim
+    own = tmp_path / "installed" / "ex" / "examples" / "pendulum"
+    _ok([installed.python.parent / "pythonfmu", "build", "-f", "MotorPendulum.py"], cwd=own,
+        env=installed.env)
+    ran = installed.robocosim("run", "pendulum.toml", "--stop-time", "0.1", "--no-plots",
+                              cwd=own)
+    assert "100 steps to t = 0.1 s" in ran.stdout and "completed" in ran.stdout
     a, b = (json.loads((outputs[w] / "reproduction.json").read_text())
             for w in ("installed", "checkout"))
     for report in (a, b):  # how long a run took is the one number that may differ

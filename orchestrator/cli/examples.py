@@ -2,10 +2,10 @@
 
 The scenarios and their SSP systems ship inside robocosim (``robocosim/scenarios``); a
 bare name runs one (``robocosim run sim2_task_space``). ``--copy DIR`` writes them,
-with the FMU sources, into DIR laid out as a checkout (``DIR/scenarios``,
-``DIR/fmus``), so the copied SSDs name their FMUs in ``DIR/fmus/build``: the copy's
-own, built from the copy's sources by the command it prints. A copy never writes over
-a file that is there.
+with the FMU sources and ``examples/`` (a plant and a controller of one's own), into
+DIR laid out as a checkout (``DIR/scenarios``, ``DIR/fmus``, ``DIR/examples``), so the
+copied SSDs name their FMUs in ``DIR/fmus/build``: the copy's own, built from the
+copy's sources by the command it prints. A copy never writes over a file that is there.
 """
 
 from __future__ import annotations
@@ -24,21 +24,22 @@ BUILD_TOOL_FILES = {"__init__.py", "build.py", "cfmu.py", "units.py"}
 DESCRIPTION = """\
 List the scenarios that ship with robocosim (run one by its bare name:
 robocosim run sim2_task_space), or with --copy DIR write an editable copy:
-DIR/scenarios (the scenarios and their SSP systems) and DIR/fmus (the FMU
-sources). The copied SSDs name their FMUs in DIR/fmus/build, built from the
-copied sources with the robocosim build command the copy prints."""
+DIR/scenarios (the scenarios and their SSP systems), DIR/fmus (the FMU
+sources) and DIR/examples (a plant and a controller of one's own). The
+copied SSDs name their FMUs in DIR/fmus/build, built from the copied
+sources with the robocosim build command the copy prints."""
 
 
 def shipped() -> list[tuple[str, str]]:
     """(name, description) of every shipped scenario."""
-    out = []
-    for path in sorted(scenarios_dir().glob("*.toml")):
-        try:
-            description = tomllib.loads(path.read_text(encoding="utf-8")).get("description", "")
-        except (OSError, tomllib.TOMLDecodeError) as err:
-            description = f"(unreadable: {err})"
-        out.append((path.stem, description))
-    return out
+    return [(path.stem, _description(path)) for path in sorted(scenarios_dir().glob("*.toml"))]
+
+
+def _description(path: Path) -> str:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8")).get("description", "")
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        return f"(unreadable: {err})"
 
 
 def example_files() -> list[tuple[Path, Path]]:
@@ -46,6 +47,10 @@ def example_files() -> list[tuple[Path, Path]]:
     files = [(p, Path("scenarios") / p.relative_to(scenarios_dir()))
              for p in sorted(scenarios_dir().rglob("*"))
              if p.is_file() and (p.suffix in (".toml", ".ssd", ".ssv", ".ssm"))]
+    own = root() / "examples"  # a system of one's own: its sources, never what was built
+    files += [(p, Path("examples") / p.relative_to(own)) for p in sorted(own.rglob("*"))
+              if p.is_file() and "__pycache__" not in p.parts
+              and p.suffix in (".py", ".ssd", ".toml", ".md")]
     fmus = root() / "fmus"
     for p in sorted(fmus.rglob("*")):
         rel = p.relative_to(fmus)
@@ -101,11 +106,17 @@ def run_examples(args) -> int:
         print(f"shipped scenarios ({scenarios_dir()}):")
         for name, description in names:
             print(f"  {name:<{width}}  {description}")
+        own = sorted((root() / "examples").glob("*/*.toml"))
+        if own:
+            print("a plant and a controller of one's own (in the copy: examples/):")
+            for path in own:
+                print(f"  {path.parent.name}/{path.name}  {_description(path)}")
         print("run one: robocosim run NAME; edit them: robocosim examples --copy DIR")
         return 0
     dest = args.copy
     written = copy_examples(dest)
-    print(f"copied {len(written)} files into {dest}: scenarios/ and fmus/ (the FMU sources)")
+    print(f"copied {len(written)} files into {dest}: scenarios/, fmus/ (the FMU sources) and "
+          "examples/ (a system of one's own, its README says how to build its FMU)")
     print(f"its SSDs name their FMUs in {dest / 'fmus' / 'build'}; build them with:\n"
           f"  robocosim build --sources {dest / 'fmus'} --out {dest / 'fmus' / 'build'}\n"
           f"then: robocosim run {dest / 'scenarios' / 'sim2_task_space.toml'}")
