@@ -117,7 +117,15 @@ def build_on_demand(fmu: Path, log=print) -> bool:
         return False
     import fcntl
 
-    out = _output_folder(fmu.parent)
+    from robocosim.orchestrator.common.locations import CACHE_ENV, is_checkout
+
+    try:
+        out = _output_folder(fmu.parent)
+    except BuildError as err:
+        if is_checkout():
+            raise
+        raise BuildError(f"{err}; the cache is there: set {CACHE_ENV} to a folder you can "
+                         "write") from None
     with open(out / ".build.lock", "w") as lock:  # one builder at a time (sweep workers)
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not fmu.is_file():

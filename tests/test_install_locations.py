@@ -133,3 +133,16 @@ def test_a_study_takes_the_shipped_scenario_by_name_as_its_path(command, tmp_pat
     (tmp_path / "sim2_task_space").mkdir()  # a folder of that name here: what was typed
     args = make_parser().parse_args(argv)
     assert str(args.scenario) == "sim2_task_space"
+
+
+def test_installed_a_cache_that_cannot_be_written_is_refused_saying_how_to_move_it(
+        installed_layout, monkeypatch, tmp_path):
+    from robocosim.orchestrator.common.errors import FmuError
+    from robocosim.orchestrator.core.fmu_check import check_fmu
+
+    (tmp_path / "afile").write_text("")
+    monkeypatch.setenv("ROBOCOSIM_CACHE", str(tmp_path / "afile"))  # a file: no folder in it
+    with pytest.raises(FmuError, match=r"Motor.fmu: FMU file not found and cannot be built: "
+                       r".*afile/fmus/.*: cannot write the FMUs here: .*; the cache is there: "
+                       r"set ROBOCOSIM_CACHE to a folder you can write"):
+        check_fmu(build.shipped_fmu(locations.shipped_build_dir() / "Motor.fmu"))
