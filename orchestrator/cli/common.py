@@ -11,6 +11,7 @@ from pathlib import Path
 from ..common.errors import RobocosimError
 
 EXIT_STOPPED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_SIGTERM = 1, 2, 130, 143
+EXIT_UNSTABLE = 3  # run --fail-unstable: the run completed, its verdict is not "stable"
 
 
 EXIT_SIGTERM_SAID = -143  # internal: SIGTERM, and the subcommand has said so already
@@ -21,6 +22,8 @@ EXIT_CODES = """exit codes:
   1    the run stopped early (an FMU error, a non-finite value, a controller that
        raised); everything recorded up to then is kept
   2    a mistake in the command, the scenario or a file (one line names it)
+  3    run --fail-unstable: the run completed but is not judged stable (UNSTABLE, or
+       too short to judge); without --fail-unstable such a run exits 0
   130  interrupted by Ctrl-C (a run keeps its results up to then)
   143  ended by SIGTERM (a run keeps its results up to then)"""
 

@@ -12,19 +12,28 @@ from ..outputs.run_table import AXES
 
 
 class Progress:
-    def __init__(self, total: int, stream=None):
+    """The runs of a study on one tqdm line: finished of total, failed, wall time, ETA,
+    rate."""
+
+    def __init__(self, total: int, stream=None, what: str = "runs"):
+        from tqdm import tqdm
+
+        from ..core.observers import BAR_FORMAT
+
         self.total, self.done, self.failed = total, 0, 0
         self.stream = stream or sys.stderr
+        self.bar = tqdm(total=total, file=self.stream, unit=f" {what}", desc=f"{what}: ",
+                        bar_format=BAR_FORMAT, ncols=110, ascii=" #", mininterval=0.2)
 
     def update(self, row: dict):
         self.done += 1
         self.failed += row["status"] != "ok"
-        failed = f" ({self.failed} failed)" if self.failed else ""
-        self.stream.write(f"\rruns: {self.done} of {self.total} finished{failed}   ")
-        self.stream.flush()
+        if self.failed:
+            self.bar.set_postfix_str(f"{self.failed} failed", refresh=False)
+        self.bar.update(1)
 
     def close(self):
-        self.stream.write("\n")
+        self.bar.close()
         if self.failed:  # a failed run is a row, not an error: said once, at the end
             self.stream.write(f"robocosim: {self.failed} of {self.done} runs failed; their "
                               "rows in runs.csv say why (status, error)\n")
@@ -81,7 +90,8 @@ def make_client(scheduler: str | None = None, workers: int | None = None,
 
 def execute(client, task, specs, table, progress: Progress | None = None, judge=None):
     """Submit `task(spec)` for every spec whose run_key is not yet in `table`; add each
-    row as it arrives (``row["stable"] = judge(row)`` when a judge is given). A task the
+    row as it arrives (with a judge, a Thresholds: the verdict's ``stable`` and
+    ``stability_reason``). A task the
     engine gave up on (its workers kept dying) is a row with the engine's error."""
     from dask.distributed import as_completed
 
@@ -96,8 +106,9 @@ def execute(client, task, specs, table, progress: Progress | None = None, judge=
             row = {k: spec.get(k) for k in AXES}
             row.update(run_key=spec["run_key"], inputs=spec["inputs"], status="error",
                        error=f"engine: {type(err).__name__}: {err}")
-        if judge is not None:
-            row["stable"] = judge(row)
+        if judge is not None:  # the one verdict (orchestrator/outputs/verdict.py), and why
+            verdict = judge.judge(row)
+            row["stable"], row["stability_reason"] = verdict.stable, verdict.reason
         table.add(row)
         if progress:
             progress.update(row)
