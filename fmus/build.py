@@ -62,8 +62,76 @@ class CompilerMissing(BuildError):
     """A C FMU cannot be built here: there is no C compiler."""
 
 
+def all_names() -> list[str]:
+    """Every FMU robocosim builds (the FMI 3.0 one only with pythonfmu3 installed)."""
+    return [*SOURCES, *C_SOURCES, *SOURCES3]
+
+
 def default_build_dir() -> Path:
-    return HERE / "build"
+    """Where `robocosim build` writes and the shipped systems read their FMUs: in a
+    checkout ``fmus/build/``; installed, the per-user cache, in a folder keyed by the
+    digest of every FMU's sources and by the Python and platform (locations.py), so an
+    upgrade or another Python never reads FMUs built from other sources."""
+    from robocosim.orchestrator.common.locations import cache_root, is_checkout, platform_tag
+
+    if is_checkout():
+        return HERE / "build"
+    h = hashlib.sha256()
+    for name in all_names():
+        h.update(f"{name}={source_digest(name)};".encode())
+    return cache_root() / "fmus" / f"{platform_tag()}-{h.hexdigest()[:16]}"
+
+
+def shipped_fmu(path: Path) -> Path:
+    """`path`, or, in an installed robocosim, its place in the FMU cache when it lies in
+    the package's own ``fmus/build/``, where the shipped SSDs and scenarios name their
+    FMUs and which robocosim never writes to (so no FMU of a user's can be there)."""
+    from robocosim.orchestrator.common.locations import is_checkout, shipped_build_dir
+
+    path = Path(path)
+    build = shipped_build_dir()
+    if is_checkout() or not path.is_relative_to(build):
+        return path
+    return default_build_dir() / path.relative_to(build)
+
+
+def build_hint(fmu: Path) -> str:
+    """How to build the missing `fmu`, when it is one of robocosim's ("" otherwise)."""
+    fmu = Path(fmu)
+    if fmu.suffix != ".fmu" or fmu.stem not in all_names():
+        return ""
+    folder, sources = fmu.parent, fmu.parent.parent
+    if folder.resolve() == default_build_dir().resolve():
+        return "build it with `robocosim build`"
+    if (sources / "build.py").is_file() or (sources / SOURCES["Motor"]).is_file():
+        return f"build it with `robocosim build --sources {shown(sources)} --out {shown(folder)}`"
+    return f"build it with `robocosim build --out {shown(folder)}`"
+
+
+def build_on_demand(fmu: Path, log=print) -> bool:
+    """Build the missing `fmu` when it is one of robocosim's own FMUs in the default
+    build folder (installed: the cache); False when it is not such an FMU."""
+    fmu = Path(fmu)
+    if fmu.suffix != ".fmu" or fmu.stem not in all_names() \
+            or fmu.parent.resolve() != default_build_dir().resolve():
+        return False
+    import fcntl
+
+    from robocosim.orchestrator.common.locations import CACHE_ENV, is_checkout
+
+    try:
+        out = _output_folder(fmu.parent)
+    except BuildError as err:
+        if is_checkout():
+            raise
+        raise BuildError(f"{err}; the cache is there: set {CACHE_ENV} to a folder you can "
+                         "write") from None
+    with open(out / ".build.lock", "w") as lock:  # one builder at a time (sweep workers)
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not fmu.is_file():
+            log(f"robocosim: {fmu.name} is not built yet: building it into {out} (once)")
+            build_fmu(fmu.stem, out, log=lambda m: None)
+    return True
 
 
 def shown(path: Path) -> str:

@@ -17,7 +17,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from conftest import ROOT, SCENARIOS
+from conftest import ROOT, SCENARIOS, default_sigint
 from robocosim.orchestrator.cli.main import main
 from robocosim.orchestrator.common import budget
 from robocosim.orchestrator.common.errors import FmuError, ScenarioError
@@ -63,7 +63,8 @@ def _start_run(tmp_path, out, *extra, scenario=SIM2):
     proc = subprocess.Popen(
         [sys.executable, "-m", "robocosim", "run", str(scenario),
          "--stop-time", "100", "--output-dir", str(out), "--no-plots", "--progress", *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path,
+        preexec_fn=default_sigint)  # Ctrl-C reaches it however the suite was started
     return proc, tmp
 
 

@@ -21,7 +21,7 @@ import textwrap
 from robocosim import __version__
 
 from ..common.errors import RobocosimError
-from . import build, inspect, plot, report, reproduce, robustness, run, sweep
+from . import build, examples, inspect, plot, report, reproduce, robustness, run, sweep
 from .common import (
     EXIT_CODES,
     EXIT_INTERRUPTED,
@@ -75,6 +75,7 @@ def make_parser() -> argparse.ArgumentParser:
     plot.add_parser(sub, common)
 
     reproduce.add_parser(sub, common, command)
+    examples.add_parser(sub, common)
     refuse_repeated_options(p)
     return p
 
