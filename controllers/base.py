@@ -49,6 +49,8 @@ class DiscreteController:
     DEFAULTS: dict = {}
     #: what the law needs from the plant: name -> PlantNeed (see the module's docstring)
     PLANT: dict = {}
+    #: its figures of merit (controllers.metrics.Metric), computed into metrics.json
+    METRICS: tuple = ()
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

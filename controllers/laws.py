@@ -22,6 +22,7 @@ from robocosim.models.motor import MotorParameters
 from robocosim.models.trajectory import Circle
 
 from .base import DiscreteController, PlantNeed
+from .metrics import PAPER_METRICS
 from .nominal import DYNAMICS, NominalModel, PathTable, flat_reference, inv2
 from .params import Bool, Choice, Float, Pair, check_parameters
 from .robust import FORMS, robust_term
@@ -56,6 +57,7 @@ class PaperLaw(DiscreteController):
 
     PLANT = {"link_lengths": PlantNeed("the true arm's link lengths l1, l2 (eq. 47)", 2, "m",
                                        ("arm.l1", "arm.l2"), positive=True)}
+    METRICS = PAPER_METRICS  # Section 5's figures of merit (controllers/metrics.py)
 
     #: parameter -> declared type and default (controllers/params.py); subclasses extend it
     PARAMETERS = {

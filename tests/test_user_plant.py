@@ -76,6 +76,14 @@ def test_a_users_plant_and_law_run_from_the_cli_as_the_equations_say(example, tm
         assert np.allclose(r[name][:n], ref[:, j], rtol=0, atol=1e-6), name
     # and the law does its job: the link follows its reference after the start-up
     assert np.max(np.abs(r["q"] - r["q_d"])[200:]) < 0.02
+    # its own figures of merit (its METRICS), computed from the recording as it says
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["max_angle_error_mrad"] == pytest.approx(
+        1e3 * np.max(np.abs(r["q_d"] - r["q"])), rel=1e-12)
+    assert metrics["rms_angle_error_mrad"] == pytest.approx(
+        1e3 * np.sqrt(np.mean((r["q_d"] - r["q"]) ** 2)), rel=1e-9)
+    assert metrics["max_drive_voltage_V"] == pytest.approx(np.max(np.abs(r["u"])), rel=1e-12)
+    assert "max_task_error_mm" not in metrics  # the paper's metrics are the paper's laws'
 
 
 def test_a_users_law_with_a_mistaken_parameter_is_refused_by_name(example, tmp_path, capsys):

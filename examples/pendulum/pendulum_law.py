@@ -11,6 +11,7 @@ u = R i_d + Kb w + kc (i_d - i), with the motor constants as the law's parameter
 import math
 
 from robocosim.controllers import DiscreteController, PlantNeed
+from robocosim.controllers.metrics import error_norm, largest
 from robocosim.controllers.params import Float
 
 
@@ -33,6 +34,10 @@ class PendulumLaw(DiscreteController):
     }
     PLANT = {"length": PlantNeed("the link's length", 1, "m", ("pendulum.length",)),
              "mass": PlantNeed("the link's mass", 1, "kg", ("pendulum.m",))}
+    # its figures of merit in metrics.json: max_angle_error_mrad, rms_angle_error_mrad,
+    # max_drive_voltage_V
+    METRICS = (error_norm("angle_error", ("q",), ("q_d",), "mrad", scale=1e3),
+               largest("drive_voltage", ("u",), "V"))
 
     def __init__(self, dt, plant=None, **params):
         super().__init__(dt, plant)

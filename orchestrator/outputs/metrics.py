@@ -1,9 +1,10 @@
 """Figures of merit of a run, computed from its recorded signals.
 
-Task error |X_d - X| uses the system outputs x, y and the controller's x_d,
-y_d; joint error |q_d - q| the controller's joint reference q1_d, q2_d
-(q_hat_d of eq. 33); current error |i - i_d| its desired currents. A metric
-whose signals a run does not have is None.
+Which ones, the run's controller declares (its ``METRICS``, controllers/metrics.py); the
+engine here knows no robot. The paper's laws declare the task error |X_d - X| from the
+system outputs x, y and the controller's x_d, y_d; the joint error |q_d - q| against its
+q1_d, q2_d (q_hat_d of eq. 33); the current error |i - i_d| against its desired currents;
+the largest voltage and current. A metric whose signals a run does not have is None.
 
 A controller FMU (robocosim's, fmus/controller_fmu.py) samples at the start of its step
 from t_k and its outputs show that sample after the step: in row k+1 of the recording
@@ -23,8 +24,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from robocosim.controllers.metrics import CURRENT_SETTLING_S  # noqa: F401  (read by others)
 
-CURRENT_SETTLING_S = 0.05  # "after the first 50 ms" (issue 4)
 CSV_BLOCK_ROWS = 100_000  # rows of results.csv read at a time
 
 
@@ -68,58 +69,96 @@ class _Stat:
         return (self.max if self.max is not None else float("nan")) if self.seen() else None
 
 
-class MetricsAccumulator:
-    """The metrics of a recording given in blocks of rows (structured arrays)."""
+class _MetricState:
+    """The statistics one Metric needs, over the whole run and its parts in time."""
 
-    def __init__(self, names, t_first: float, t_last: float):
-        names = set(names)
-        self.task = {"x", "y", "x_d", "y_d"} <= names
-        self.joint = {"q1", "q2", "q1_d", "q2_d"} <= names
-        self.voltage = {"u1", "u2"} <= names
-        self.current = {"i1", "i2"} <= names
-        self.current_error = {"i1", "i2", "i1_d", "i2_d"} <= names
+    def __init__(self, spec, t_first: float, t_last: float):
+        self.spec = spec
+        wanted = {s for s, _ in spec.keys}
+        self.whole = _Stat()
+        self.first = _Stat() if "rms_first_half" in wanted else None
+        self.second = _Stat() if "rms_second_half" in wanted else None
+        self.late = _Stat() if "max_after_settling" in wanted else None
         self.mid = t_first + 0.5 * (t_last - t_first)
-        self.settled = t_first + CURRENT_SETTLING_S
-        keys = ("task", "task_first", "task_second", "joint", "voltage", "current",
-                "current_error", "current_error_late")
-        self.stats = {k: _Stat() for k in keys}
+        self.settled = t_first + spec.settling_s
+
+    def values(self, r):
+        """The metric's number at every row of block `r`."""
+        spec = self.spec
+        if spec.kind == "largest":
+            v = abs(r[spec.signals[0]])
+            for name in spec.signals[1:]:
+                v = np.maximum(v, abs(r[name]))
+        elif len(spec.signals) == 2:  # np.hypot: the paper's errors, as they always were
+            (a, b), (a_ref, b_ref) = spec.signals, spec.references
+            v = _norm(r, a, b, a_ref, b_ref)
+        else:
+            v = np.sqrt(sum((r[ref] - r[s]) ** 2 for s, ref in zip(spec.signals,
+                                                                  spec.references)))
+        return v if spec.scale == 1.0 else spec.scale * v
+
+    def add(self, r):
+        v = self.values(r)
+        self.whole.add(v)
+        t = r["time"] if self.first or self.second or self.late else None
+        if self.first is not None:
+            self.first.add(v[t <= self.mid])
+        if self.second is not None:
+            self.second.add(v[t > self.mid])
+        if self.late is not None:
+            self.late.add(v[t >= self.settled])
+
+    def metrics(self) -> dict:
+        w = self.whole
+        if not w.seen():
+            return dict.fromkeys(self.spec.absent)
+        get = {"max": w.maximum, "min": lambda: w.min, "rms": w.rms, "last": lambda: w.last,
+               "rms_first_half": lambda: self.first.rms(),
+               "rms_second_half": lambda: self.second.rms(),
+               "max_after_settling": lambda: self.late.maximum()}
+        return {key: get[stat]() for stat, key in self.spec.keys}
+
+
+class MetricsAccumulator:
+    """The metrics (controllers.metrics.Metric specs) of a recording given in blocks of
+    rows (structured arrays); a metric whose signals the recording lacks is null."""
+
+    def __init__(self, names, t_first: float, t_last: float, specs=None):
+        from robocosim.controllers.metrics import PAPER_METRICS
+
+        names = set(names)
+        self.specs = PAPER_METRICS if specs is None else tuple(specs)
+        self.states = [_MetricState(s, t_first, t_last) if s.names <= names else None
+                       for s in self.specs]
 
     def add(self, r) -> None:
         if not len(r):
             return
-        s = self.stats
-        if self.task:
-            e = 1e3 * _norm(r, "x", "y", "x_d", "y_d")
-            t = r["time"]
-            s["task"].add(e)
-            s["task_first"].add(e[t <= self.mid])
-            s["task_second"].add(e[t > self.mid])
-        if self.joint:
-            s["joint"].add(1e3 * _norm(r, "q1", "q2", "q1_d", "q2_d"))
-        if self.voltage:
-            s["voltage"].add(np.maximum(abs(r["u1"]), abs(r["u2"])))
-        if self.current:
-            s["current"].add(np.maximum(abs(r["i1"]), abs(r["i2"])))
-        if self.current_error:
-            e = _norm(r, "i1", "i2", "i1_d", "i2_d")
-            s["current_error"].add(e)
-            s["current_error_late"].add(e[r["time"] >= self.settled])
+        for state in self.states:
+            if state is not None:
+                state.add(r)
 
     def metrics(self) -> dict:
-        s, m = self.stats, {}
-        if s["task"].seen():
-            m.update(max_task_error_mm=s["task"].maximum(), min_task_error_mm=s["task"].min,
-                     rms_task_error_mm=s["task"].rms(), final_task_error_mm=s["task"].last,
-                     rms_task_error_first_half_mm=s["task_first"].rms(),
-                     rms_task_error_second_half_mm=s["task_second"].rms())
-        else:
-            m.update(max_task_error_mm=None, rms_task_error_mm=None, final_task_error_mm=None)
-        m["max_joint_error_mrad"] = s["joint"].maximum()
-        m["max_voltage_V"] = s["voltage"].maximum()
-        m["max_current_A"] = s["current"].maximum()
-        m["max_current_error_A"] = s["current_error"].maximum()
-        m["max_current_error_after_50ms_A"] = s["current_error_late"].maximum()
+        m = {}
+        for spec, state in zip(self.specs, self.states):
+            m.update(state.metrics() if state is not None else dict.fromkeys(spec.absent))
         return m
+
+
+def metric_specs(scenario):
+    """The Metric specs of a run: its Python controller's METRICS, else those of the law
+    its controller FMU is checked as ([controller_fmu] checks), else the paper's."""
+    from robocosim.controllers import controller_class
+    from robocosim.controllers.metrics import PAPER_METRICS
+
+    name = getattr(scenario, "controller", None) or (
+        getattr(scenario, "controller_fmu", None) or {}).get("checks")
+    if not name:
+        return PAPER_METRICS
+    try:
+        return controller_class(name, getattr(scenario, "base_dir", None)).METRICS
+    except ValueError:  # a law that cannot be loaded now: the run said why, if it ran
+        return PAPER_METRICS
 
 
 def _csv_blocks(path):
@@ -206,7 +245,7 @@ def _compute_metrics(result) -> dict:
             names = [n.strip().strip('"') for n in f.readline().strip().split(",")]
         blocks = (lambda: _csv_blocks(path)) if span is not None else (lambda: [])
         span = span or (0.0, 0.0)
-    acc = MetricsAccumulator(names, *span)
+    acc = MetricsAccumulator(names, *span, metric_specs(result.scenario))
     note = None
     if fmu is not None:
         instance, fed = fmu
