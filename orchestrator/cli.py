@@ -145,13 +145,27 @@ def _run(args) -> int:
         out, lock = _claim_output_dir(args, scenario)
         try:
             with lock:
-                return _run_in(args, scenario, out)
+                return _run_supervised(args, scenario, out)
         except (RobocosimError, KeyboardInterrupt):
             _forget_refused_folder(out)  # refused before step 1: leave no empty folder behind
             raise
     finally:
         if main_thread:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _run_supervised(args, scenario, out: Path) -> int:
+    """_run_in in a child process that this one supervises (supervisor.py): an FMU that
+    crashes, exits or hangs ends the run, not the command, and every row sent is kept."""
+    from . import supervisor
+
+    timeout = supervisor.STEP_TIMEOUT if args.step_timeout is None else args.step_timeout
+    if not (timeout >= 0 and timeout != float("inf")):
+        raise RobocosimError(f"--step-timeout {timeout:g}: seconds >= 0 (0: no timeout)")
+    if not supervisor.available():
+        return _run_in(args, scenario, out)
+    outcome = supervisor.supervise(lambda: _run_in(args, scenario, out), step_timeout=timeout)
+    return supervisor.finish(outcome, scenario, out)
 
 
 def _earlier_run_remover(folder: Path):
@@ -614,6 +628,9 @@ def make_parser() -> argparse.ArgumentParser:
                         "report cosim_error_mm")
     r.add_argument("--progress", action="store_true", default=None,
                    help="draw a progress bar on stderr (default: when stderr is a terminal)")
+    r.add_argument("--step-timeout", type=option_float, default=None, metavar="SECONDS",
+                   help="end the run if it makes no progress (an FMU call that does not "
+                        "return) for this long (default 120; 0: never); see docs/failures.md")
     r.add_argument("--no-fmu-logging", action="store_true",
                    help="instantiate the FMUs with logging off (their errors may go unsaid)")
     r.set_defaults(func=_run)

@@ -23,6 +23,7 @@ from robocosim.controllers import make_controller
 from robocosim.models.kinematics import WorkspaceError
 
 from .algorithm import ALGORITHMS, StepFailure, read_outputs
+from . import call_marker
 from .bus import SignalBus
 from .energy import attach_meter, run_stats
 from .errors import RobocosimError, ScenarioError, SimulationError
@@ -72,7 +73,7 @@ class Execution:
             raise ScenarioError(f"stepper '{stepper}' is not one of auto, native, python")
         self.stepper_choice = stepper
         self.scenario = scenario
-        self.observers = list(observers)
+        self.observers = list(observers) + call_marker.observers()  # a supervisor's beat
         self.logging_on = logging_on
         self.slaves: dict[str, Fmi2Slave] = {}
         self.controller = None
@@ -85,6 +86,7 @@ class Execution:
         self.fit = self.given_fit or fit_or_refuse(sc, read_system(sc.system))
         self.system = self.fit.system
         for name, path in self.system.components.items():
+            call_marker.phase(f"{name}: loading {Path(path).name} (fmi2Instantiate)")
             self.slaves[name] = open_slave(path, name, logging_on=self.logging_on)
         self.bus = SignalBus(self.system, self.slaves, sc.output_variables)
         refined = sc.coupling != "zoh" or sc.step_rejection
@@ -178,6 +180,7 @@ class Execution:
     def _initialize(self):
         sc = self.scenario
         values = self._start_values()
+        call_marker.phase("initialisation (setup, start values, initialization mode)")
         for s in self.slaves.values():
             s.setup(sc.start_time, sc.stop_time)
             s.enter_initialization_mode()
@@ -492,6 +495,7 @@ class Execution:
                 if all(getattr(o, "step_complete_idempotent", False) for o in per_step)
                 else None)
         pending = None  # a controller result the C loop handed back for point k
+        call_marker.phase(f"stepping ({'native' if native is not None else 'Python'} stepper)")
         try:
             while True:
                 if fast is not None and k < final and stop.signum is None:
@@ -597,7 +601,9 @@ class Execution:
             reason = f"interrupted (Ctrl-C) at t = {t:.10g} s"
             stop.signum = stop.signum or signal.SIGINT
         finally:
-            self._terminate()
+            ended = self._terminate()
+        if completed and ended is not None:  # FMI 2.0 4.2.4: an error status ends the run
+            completed, reason = False, ended
         if not completed and stop.signum is not None and k == final:
             reason = f"interrupted ({stop.describe()}) at t = {t:.10g} s"
         results, results_file = self._collect()
@@ -632,20 +638,27 @@ class Execution:
                 return data, getattr(obs, "stream_to", None)
         return np.zeros(0, dtype=[("time", float)]), None
 
-    def _terminate(self):
+    def _terminate(self) -> str | None:
+        """fmi2Terminate every instance; the first failure's description, or None."""
+        failure = None
         for s in self.slaves.values():
+            call_marker.phase(f"{s.name}: fmi2Terminate")
             try:
                 s.terminate()
             except Exception as err:  # a broken FMU must not hide the run's results
                 log.warning("%s: terminate failed: %s", s.name, err)
+                failure = failure or str(err)
+        return failure
 
     def _free(self):
         for s in self.slaves.values():
+            call_marker.phase(f"{s.name}: fmi2FreeInstance")
             try:
                 s.free()
             except Exception as err:
                 log.warning("%s: free failed: %s", s.name, err)
         self.slaves.clear()
+        call_marker.phase("writing the run's files")
 
 
 def fit_or_refuse(scenario: Scenario, system):

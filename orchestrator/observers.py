@@ -20,6 +20,11 @@ from pathlib import Path
 import numpy as np
 
 
+#: what the recorder streams its blocks with, when not a CsvStreamWriter: a supervised
+#: child (supervisor.py) sends them to the supervising process, which writes the file
+stream_writer = None
+
+
 class Observer:
     """What a run calls: at its start, after every point k (time t), at its end.
 
@@ -140,8 +145,8 @@ class TimeSeriesRecorder(Observer):
         self._results = None
         self._n_steps = n_steps
         self._last_flush = time.monotonic()
-        if self.stream_to is not None:
-            self._writer = CsvStreamWriter(
+        if self.stream_to is not None:  # in a supervised child, a pipe to the supervisor
+            self._writer = (stream_writer or CsvStreamWriter)(
                 self.stream_to, ",".join(f'"{n}"' for n in self._names) + "\n")
         self.native_spec = self._layout(width)
         self.native_records = False

@@ -303,7 +303,7 @@ class Fmi2Slave:
     def terminate(self):
         if not (self._freed or self.fatal):
             name = f"fmi{self.fmi_version[0]}Terminate"
-            self._call(name, name)
+            self._check(name, self._call(name, name))  # its status too: an error is said
 
     def free(self):
         """Free the instance and unload its library; after fmi2Fatal the instance is left

@@ -43,7 +43,8 @@ class Recorder(ctypes.Structure):
 
 
 class _Failure(ctypes.Structure):
-    _fields_ = [("port", ctypes.c_long), ("call", ctypes.c_int), ("status", ctypes.c_int)]
+    _fields_ = [("port", ctypes.c_long), ("call", ctypes.c_int), ("status", ctypes.c_int),
+                ("t", ctypes.c_double)]
 
 
 class _Call(ctypes.Structure):
@@ -146,7 +147,10 @@ class NativeStepper:
         self.ports = ports
         self.transfers = (_Transfer * max(1, len(transfers)))(*transfers)
         self.n_transfers = len(transfers)
-        self.failure = _Failure()
+        from ..call_marker import native_failure
+
+        # in a supervised child, in memory the supervisor reads (call_marker.py)
+        self.failure = native_failure(_Failure, [p.name for p in self.ports_py])
         self.recorder = None
         self.call = _Call(algorithm=self.algorithm, ports=ctypes.addressof(ports),
                           np=len(names), tr=ctypes.addressof(self.transfers),

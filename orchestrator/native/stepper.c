@@ -43,17 +43,24 @@ typedef struct {
 
 enum { CALL_GET = 0, CALL_SET = 1, CALL_STEP = 2, CALL_NONFINITE = 3 };
 
+/* The failing call, or (status -1) the last call begun: written before each call, so
+ * that a supervising process that shares this struct (supervisor.py) can name the FMU
+ * and call that crashed or hung; two stores a call. */
 typedef struct {
     long port;
     int call;
     int status;
+    double t;
 } rc_failure;
+
+#define BEGIN(index, which) (fail->port = (index), fail->call = (which), fail->status = -1)
 
 static int read_outputs(rc_port *p, long index, rc_failure *fail) {
     long j;
     double sum = 0.0;
     int status;
     if (p->n_out == 0) return 0;
+    BEGIN(index, CALL_GET);
     status = p->get(p->comp, p->out_vrs, (size_t)p->n_out, p->out);
     if (status > 1) {
         fail->port = index; fail->call = CALL_GET; fail->status = status;
@@ -70,6 +77,7 @@ static int read_outputs(rc_port *p, long index, rc_failure *fail) {
 static int set_inputs(rc_port *p, long index, rc_failure *fail) {
     int status;
     if (p->n_in == 0) return 0;
+    BEGIN(index, CALL_SET);
     status = p->set(p->comp, p->in_vrs, (size_t)p->n_in, p->in);
     if (status > 1) {
         fail->port = index; fail->call = CALL_SET; fail->status = status;
@@ -79,7 +87,9 @@ static int set_inputs(rc_port *p, long index, rc_failure *fail) {
 }
 
 static int do_step(rc_port *p, long index, double t, double h, rc_failure *fail) {
-    int status = p->step(p->comp, t, h, 1);
+    int status;
+    BEGIN(index, CALL_STEP);
+    status = p->step(p->comp, t, h, 1);
     if (status > 1) {
         fail->port = index; fail->call = CALL_STEP; fail->status = status;
         return 1;
@@ -107,6 +117,7 @@ long rc_run(int algorithm, rc_port *ports, long np, rc_transfer *tr, long nt, do
     for (s = 0; s < n; s++) {
         long k = k0 + s;
         double t = t0 + k * h;
+        fail->t = t;
         record(rec, k, t);
         if (algorithm == 0) {
             for (j = 0; j < nt; j++) *tr[j].dst = *tr[j].src * tr[j].factor + tr[j].offset;
