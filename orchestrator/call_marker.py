@@ -9,7 +9,9 @@ native stepper's failure record, which its C code fills before every FMU call
 :data:`SHARED` is None and every function here does nothing.
 
 Layout (bytes): 0-23 the stepper's ``rc_failure`` (long port, int call, int status,
-double t); 32-47 the heartbeat's last point (long k, double t); 64-511 the phase, UTF-8, NUL-ended; 512-4095 the port names, "\\n"-joined.
+double t); 32-47 the heartbeat's last point (long k, double t); 64-447 the phase, UTF-8,
+NUL-ended; 448-511 the recorder's ``Recorder`` (its row count: the rows in
+:data:`BLOCK` not yet sent); 512-4095 the port names, "\\n"-joined.
 """
 
 from __future__ import annotations
@@ -18,17 +20,58 @@ import mmap
 import struct
 
 SIZE = 4096
-_PHASE, _PORTS = slice(64, 512), slice(512, SIZE)
+_PHASE, _RECORDER, _PORTS = slice(64, 448), 448, slice(512, SIZE)
 SHARED: mmap.mmap | None = None
+#: the time-series recorder's block when supervised (its rows, before they are sent)
+BLOCK: mmap.mmap | None = None
+BLOCK_SIZE = 1 << 20  # observers.TimeSeriesRecorder.BLOCK_BYTES
+_block_address = None  # the block's address once handed out
 BEAT = struct.Struct("<qd")
 
 #: the calls of stepper.c's enum, by number
 CALLS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep", "non-finite output")
 
 
-def create() -> mmap.mmap:
-    """The shared mapping (before the fork; the child inherits it)."""
-    return mmap.mmap(-1, SIZE, flags=mmap.MAP_SHARED)
+def create() -> tuple[mmap.mmap, mmap.mmap]:
+    """The shared mappings, record and block (before the fork; the child inherits them)."""
+    return (mmap.mmap(-1, SIZE, flags=mmap.MAP_SHARED),
+            mmap.mmap(-1, BLOCK_SIZE, flags=mmap.MAP_SHARED))
+
+
+def block_array(shape):
+    """The recorder's block (NaN-filled) in :data:`BLOCK`, once a process; None when not
+    supervised, taken, or too small."""
+    global _block_address
+    import numpy as np
+
+    rows, width = shape
+    if BLOCK is None or _block_address is not None or rows * width * 8 > len(BLOCK):
+        return None
+    block = np.frombuffer(BLOCK, dtype=np.float64, count=rows * width).reshape(rows, width)
+    block[:] = np.nan
+    _block_address = block.ctypes.data
+    return block
+
+
+def recorder_struct(cls, data, **fields):
+    """The recorder's layout struct; in the shared record when its block is :data:`BLOCK`."""
+    if _block_address is None or data != _block_address:
+        return cls(data=data, **fields)
+    spec = cls.from_buffer(SHARED, _RECORDER)
+    spec.data = data
+    for name, value in fields.items():
+        setattr(spec, name, value)
+    return spec
+
+
+def unsent_rows(shared: mmap.mmap, block: mmap.mmap):
+    """The rows in the block the child had not sent yet (a copy), or None."""
+    import numpy as np
+
+    width, _, row = struct.unpack_from("<qqq", shared, _RECORDER + 8)
+    if width <= 0 or row <= 0 or row * width * 8 > len(block):
+        return None
+    return np.frombuffer(block, dtype=np.float64, count=row * width).reshape(row, width).copy()
 
 
 def _put(where: slice, text: str) -> None:

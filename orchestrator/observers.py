@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import call_marker
+
 
 #: what the recorder streams its blocks with, when not a CsvStreamWriter: a supervised
 #: child (supervisor.py) sends them to the supervising process, which writes the file
@@ -136,7 +138,11 @@ class TimeSeriesRecorder(Observer):
         self.plan = self._plan(execution, n_steps, max(width, len(self._names)))
         rows = self._rows_for(n_steps)
         block = self.block_rows or self.BLOCK_BYTES // (8 * width)
-        self._data = np.full((max(1, min(rows, block)), width), np.nan)
+        shape = (max(1, min(rows, block)), width)
+        # a supervised child's block is in memory the supervisor reads (call_marker.py):
+        # the rows recorded since the last flush survive the child too
+        shared = call_marker.block_array(shape)
+        self._data = shared if shared is not None else np.full(shape, np.nan)
         self._dtype = np.dtype([(n, np.float64) for n in self._names])
         # kept: one array for the whole recording, filled block by block (its pages are
         # touched as rows arrive: a run stopped early costs what it recorded)
@@ -146,8 +152,10 @@ class TimeSeriesRecorder(Observer):
         self._n_steps = n_steps
         self._last_flush = time.monotonic()
         if self.stream_to is not None:  # in a supervised child, a pipe to the supervisor
-            self._writer = (stream_writer or CsvStreamWriter)(
-                self.stream_to, ",".join(f'"{n}"' for n in self._names) + "\n")
+            header = ",".join(f'"{n}"' for n in self._names) + "\n"
+            self._writer = (CsvStreamWriter(self.stream_to, header) if stream_writer is None
+                            else stream_writer(self.stream_to, header, self._names,
+                                               self._columns))
         self.native_spec = self._layout(width)
         self.native_records = False
 
@@ -161,7 +169,7 @@ class TimeSeriesRecorder(Observer):
         self._group_pointers = (ctypes.c_void_p * max(1, len(groups)))(
             *[g.ctypes.data for g in groups])
         self._group_sizes = (ctypes.c_long * max(1, len(groups)))(*[len(g) for g in groups])
-        return Recorder(data=self._data.ctypes.data, width=width, every=self.every, row=0,
+        return call_marker.recorder_struct(Recorder, data=self._data.ctypes.data, width=width, every=self.every, row=0,
                         capacity=len(self._data), n_groups=len(groups),
                         groups=ctypes.addressof(self._group_pointers),
                         sizes=ctypes.addressof(self._group_sizes))
@@ -198,14 +206,7 @@ class TimeSeriesRecorder(Observer):
         return e * (recorded_before_k + spec.capacity - spec.row) - k
 
     def _convert(self, data, out) -> None:
-        """The block's rows into `out` (structured, the output layout: ``time`` first,
-        connector conversions applied)."""
-        for name, col in zip(self._names, self._columns):
-            if isinstance(col, tuple):
-                j, f, o = col
-                out[name] = data[:, j] * f + o
-            else:
-                out[name] = data[:, col]
+        convert_rows(self._names, self._columns, data, out)
 
     @property
     def write_failure(self) -> str | None:
@@ -265,6 +266,17 @@ class TimeSeriesRecorder(Observer):
             return None
         self._results = self._out[:self._count]
         return self._results
+
+
+def convert_rows(names, columns, data, out) -> None:
+    """A block's raw rows into `out` (structured, the output layout: ``time`` first,
+    connector conversions applied): column j, or (j, f, o) for f x_j + o."""
+    for name, col in zip(names, columns):
+        if isinstance(col, tuple):
+            j, f, o = col
+            out[name] = data[:, j] * f + o
+        else:
+            out[name] = data[:, col]
 
 
 class CsvStreamWriter:

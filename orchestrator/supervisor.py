@@ -97,9 +97,10 @@ class Channel:
 class PipeSink:
     """The recorder's stream writer in a supervised child: blocks go to the parent."""
 
-    def __init__(self, channel: Channel, path, header: str):
+    def __init__(self, channel: Channel, path, header: str, names, columns):
         self.channel, self.path, self.failure = channel, Path(path), None
-        channel.send(b"H", pickle.dumps((str(self.path), header)))
+        channel.send(b"H", pickle.dumps((str(self.path), header, list(names),
+                                         list(columns))))
 
     def put(self, table) -> None:
         import numpy as np
@@ -175,7 +176,7 @@ def _picklable(err: BaseException) -> BaseException:
         return RobocosimError(str(err))
 
 
-def _child(work, sock: socket.socket, shared, traceback_file) -> None:
+def _child(work, sock: socket.socket, shared, block, traceback_file) -> None:
     code = 70  # EX_SOFTWARE: the child could not even say its outcome
     try:
         os.setpgid(0, 0)  # Ctrl-C from the terminal reaches the supervisor only
@@ -186,10 +187,10 @@ def _child(work, sock: socket.socket, shared, traceback_file) -> None:
         faulthandler.enable(file=traceback_file, all_threads=True)
         faulthandler.register(signal.SIGUSR1, file=traceback_file, all_threads=True)
         channel = Channel(sock)
-        call_marker.SHARED = shared
+        call_marker.SHARED, call_marker.BLOCK = shared, block
         from . import observers
 
-        observers.stream_writer = lambda path, header: PipeSink(channel, path, header)
+        observers.stream_writer = lambda *layout: PipeSink(channel, *layout)
         sys.stdout = _Forward(channel, b"O", sys.stdout)
         sys.stderr = _Forward(channel, b"e", sys.stderr)
         root = logging.getLogger()
@@ -220,8 +221,10 @@ class Outcome:
 
 
 class _Watch:
-    def __init__(self, pid, sock, shared, step_timeout, grace):
-        self.pid, self.sock, self.shared = pid, sock, shared
+    def __init__(self, pid, sock, shared, block, step_timeout, grace):
+        self.pid, self.sock, self.shared, self.block = pid, sock, shared, block
+        self.layout = None  # the recorder's (names, columns)
+        self.last_t = float("-inf")  # the time of the last row in results.csv
         self.step_timeout, self.grace = step_timeout, grace
         self.buffer = bytearray()
         self.file = None
@@ -331,7 +334,7 @@ class _Watch:
             record = pickle.loads(payload)
             logging.getLogger(record.name).handle(record)
         elif kind == b"H":
-            path, header = pickle.loads(payload)
+            path, header, *self.layout = pickle.loads(payload)
             self.out.csv = Path(path)
             self.file = open(path, "wb", buffering=0)
             self.file.write(header.encode())
@@ -357,17 +360,43 @@ class _Watch:
             return
         width = _WIDTH.unpack_from(payload)[0]
         table = np.frombuffer(payload, dtype=np.float64, offset=_WIDTH.size).reshape(-1, width)
+        self._write_table(table)
+
+    def _write_table(self, table):
+        from .observers import format_rows
+
+        if not len(table):
+            return
         text = format_rows(table)
         try:
             self.file.write(text)
         except OSError as err:  # whole rows: cut back to the last complete line
             self.write_failure = (f"{self.out.csv}: {err.strerror or err}: the rows from "
                                   f"t = {table[0, 0]:.10g} s on are not in it")
+            return
+        self.last_t = table[-1, 0]
+
+    def _keep_unsent_rows(self):
+        """The rows the dead child recorded but had not sent: from the shared block."""
+        import numpy as np
+
+        from .observers import convert_rows
+
+        raw = call_marker.unsent_rows(self.shared, self.block)
+        if raw is None or self.layout is None or self.file is None:
+            return
+        names, columns = self.layout
+        rows = np.empty(len(raw), dtype=[(n, np.float64) for n in names])
+        convert_rows(names, columns, raw, rows)
+        table = rows.view(np.float64).reshape(len(raw), len(names))
+        self._write_table(table[table[:, 0] > self.last_t])  # a block sent as it died
 
     def _ended(self, status):
         out = self.out
         if out.said is not None:
             return
+        if not self.rows_closed:
+            self._keep_unsent_rows()
         where = self.hung or call_marker.read(self.shared)
         if self.hung is not None:
             how = (f"made no progress for {self.step_timeout:g} s (--step-timeout) and was "
@@ -412,9 +441,12 @@ def available() -> bool:
     return hasattr(os, "fork") and os.environ.get("ROBOCOSIM_IN_PROCESS", "") != "1"
 
 
-def supervise(work, step_timeout: float = STEP_TIMEOUT, grace: float = GRACE) -> Outcome:
-    """Run ``work()`` in a supervised child; its outcome (see :class:`Outcome`)."""
-    shared = call_marker.create()
+def supervise(work, step_timeout: float = STEP_TIMEOUT, grace: float | None = None) -> Outcome:
+    """Run ``work()`` in a supervised child; its outcome (see :class:`Outcome`). `grace`:
+    default GRACE, or $ROBOCOSIM_SUPERVISOR_GRACE seconds."""
+    if grace is None:
+        grace = float(os.environ.get("ROBOCOSIM_SUPERVISOR_GRACE", GRACE))
+    shared, block = call_marker.create()
     traceback_file = tempfile.TemporaryFile()
     parent_end, child_end = socket.socketpair()
     sys.stdout.flush()
@@ -422,10 +454,10 @@ def supervise(work, step_timeout: float = STEP_TIMEOUT, grace: float = GRACE) ->
     pid = os.fork()
     if pid == 0:
         parent_end.close()
-        _child(work, child_end, shared, traceback_file)
+        _child(work, child_end, shared, block, traceback_file)
     child_end.close()
     try:
-        out = _Watch(pid, parent_end, shared, step_timeout, grace).run()
+        out = _Watch(pid, parent_end, shared, block, step_timeout, grace).run()
         traceback_file.seek(0)
         out.traceback = traceback_file.read().decode("utf-8", "backslashreplace")
         return out
@@ -433,6 +465,7 @@ def supervise(work, step_timeout: float = STEP_TIMEOUT, grace: float = GRACE) ->
         parent_end.close()
         traceback_file.close()
         shared.close()
+        block.close()
 
 
 # -- what the parent does with an outcome the child could not say -------------------------

@@ -6,7 +6,9 @@
  *   static int model_check(const double *r, char *msg, size_t n)   0 = parameters valid
  *   static int model_init(double *r)                               after initialization
  *   static int model_step(double *r, double t, double h, char *msg, size_t n)  0 = ok
- * and may define HAS_INPUT_DERIVATIVES: then fmi2SetRealInputDerivatives (order 1) stores
+ * and may define MODEL_TERMINATE (then static int model_terminate(const double *r, char *msg,
+ * size_t n), nonzero = fmi2Error) and MODEL_FREE (static void model_free(const double *r),
+ * called by fmi2FreeInstance), and HAS_INPUT_DERIVATIVES: then fmi2SetRealInputDerivatives (order 1) stores
  * d/dt of inputs in the array der[N_REAL] the model reads as `model_der`, reset to zero
  * after each step (FMI 2.0: derivatives apply to the next step only).
  * Used by robocosim for the vendor-style motor FMU and the benchmark FMUs.
@@ -74,7 +76,12 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     return c;
 }
 
-void fmi2FreeInstance(fmi2Component c) { free(c); }
+void fmi2FreeInstance(fmi2Component c) {
+#ifdef MODEL_FREE
+    if (c) model_free(((Instance *)c)->r);
+#endif
+    free(c);
+}
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0,
                                fmi2Boolean sd, fmi2Real t1) {
@@ -96,7 +103,20 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     return fmi2OK;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) { ((Instance *)c)->terminated = 1; return fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c) {
+    Instance *x = (Instance *)c;
+    x->terminated = 1;
+#ifdef MODEL_TERMINATE
+    {
+        char msg[256] = "";
+        if (model_terminate(x->r, msg, sizeof msg) != 0) {
+            logmsg(x, fmi2Error, "logStatusError", "%s", msg);
+            return fmi2Error;
+        }
+    }
+#endif
+    return fmi2OK;
+}
 
 fmi2Status fmi2Reset(fmi2Component c) {
     Instance *x = (Instance *)c;
