@@ -98,7 +98,7 @@ class PipeSink:
     """The recorder's stream writer in a supervised child: blocks go to the parent."""
 
     def __init__(self, channel: Channel, path, header: str, names, columns):
-        self.channel, self.path, self.failure = channel, Path(path), None
+        self.channel, self.path, self._failure = channel, Path(path), None
         channel.send(b"H", pickle.dumps((str(self.path), header, list(names),
                                          list(columns))))
 
@@ -108,11 +108,23 @@ class PipeSink:
         data = np.ascontiguousarray(table, dtype=np.float64)
         self.channel.send(b"B", _WIDTH.pack(data.shape[1]) + data.tobytes())
 
+    @property
+    def failure(self) -> str | None:
+        """The parent's write failure (a full disk), as soon as it said so (a frame F);
+        the recorder then stops the run, as with its own CSV writer."""
+        if self._failure is None and select.select([self.channel.sock], [], [], 0)[0]:
+            kind, payload = self.channel.receive()
+            self._failure = payload.decode() or None
+        return self._failure
+
     def close(self) -> None:
-        """The last block is in the file once this returns (the parent answers)."""
+        """The last block is in the file once this returns (the parent answers A)."""
         self.channel.send(b"E")
-        kind, payload = self.channel.receive()
-        self.failure = payload.decode() or None  # the parent's write failure (disk full)
+        kind = None
+        while kind != b"A":
+            kind, payload = self.channel.receive()
+            if payload and self._failure is None:
+                self._failure = payload.decode()
 
 
 class _Forward(io.TextIOBase):
@@ -338,16 +350,13 @@ class _Watch:
             self.out.csv = Path(path)
             self.file = open(path, "wb", buffering=0)
             self.file.write(header.encode())
+            self.written = self.file.tell()  # bytes of whole rows in the file
         elif kind == b"E":
             if self.file is not None:
                 self.file.close()
                 self.file = None
             self.rows_closed = True  # the FMUs are freed: the timeout is over
-            try:
-                self.sock.sendall(_FRAME.pack(b"A", len(self.write_failure.encode()))
-                                  + self.write_failure.encode())
-            except OSError:
-                pass
+            self._tell(b"A", self.write_failure)
         elif kind == b"D":
             self.out.said = pickle.loads(payload)
 
@@ -367,14 +376,36 @@ class _Watch:
 
         if not len(table):
             return
-        text = format_rows(table)
+        data = memoryview(format_rows(table))
+        done = 0
         try:
-            self.file.write(text)
-        except OSError as err:  # whole rows: cut back to the last complete line
+            while done < len(data):  # an unbuffered write may take part of the block
+                n = self.file.write(data[done:])
+                if not n:
+                    raise OSError(28, "No space left on device")
+                done += n
+            self.written += len(data)
+        except OSError as err:  # whole rows only (observers.CsvStreamWriter's rule)
+            whole = bytes(data[:done]).rfind(b"\n") + 1
+            try:
+                self.file.truncate(self.written + whole)
+                self.written += whole
+            except OSError:
+                whole = 0
+            kept = bytes(data[:whole]).count(b"\n")
+            lost_from = table[min(kept, len(table) - 1), 0]
             self.write_failure = (f"{self.out.csv}: {err.strerror or err}: the rows from "
-                                  f"t = {table[0, 0]:.10g} s on are not in it")
+                                  f"t = {lost_from:.10g} s on are not in it")
+            self._tell(b"F", self.write_failure)
             return
         self.last_t = table[-1, 0]
+
+    def _tell(self, kind: bytes, text: str) -> None:
+        data = text.encode()
+        try:
+            self.sock.sendall(_FRAME.pack(kind, len(data)) + data)
+        except OSError:
+            pass
 
     def _keep_unsent_rows(self):
         """The rows the dead child recorded but had not sent: from the shared block."""
