@@ -22,8 +22,8 @@ import numpy as np
 from robocosim.controllers import make_controller
 from robocosim.models.kinematics import WorkspaceError
 
-from .algorithm import ALGORITHMS, StepFailure, read_outputs
 from . import call_marker
+from .algorithm import ALGORITHMS, StepFailure, read_outputs
 from .bus import SignalBus
 from .energy import attach_meter, run_stats
 from .errors import RobocosimError, ScenarioError, SimulationError

@@ -21,7 +21,6 @@ import numpy as np
 
 from . import call_marker
 
-
 #: what the recorder streams its blocks with, when not a CsvStreamWriter: a supervised
 #: child (supervisor.py) sends them to the supervising process, which writes the file
 stream_writer = None
@@ -169,10 +168,11 @@ class TimeSeriesRecorder(Observer):
         self._group_pointers = (ctypes.c_void_p * max(1, len(groups)))(
             *[g.ctypes.data for g in groups])
         self._group_sizes = (ctypes.c_long * max(1, len(groups)))(*[len(g) for g in groups])
-        return call_marker.recorder_struct(Recorder, data=self._data.ctypes.data, width=width, every=self.every, row=0,
-                        capacity=len(self._data), n_groups=len(groups),
-                        groups=ctypes.addressof(self._group_pointers),
-                        sizes=ctypes.addressof(self._group_sizes))
+        return call_marker.recorder_struct(
+            Recorder, data=self._data.ctypes.data, width=width, every=self.every, row=0,
+            capacity=len(self._data), n_groups=len(groups),
+            groups=ctypes.addressof(self._group_pointers),
+            sizes=ctypes.addressof(self._group_sizes))
 
     # -- recording -------------------------------------------------------------------
     def step_complete(self, k, t):

@@ -363,7 +363,6 @@ class _Watch:
     def _write_block(self, payload):
         import numpy as np
 
-        from .observers import format_rows
 
         if self.file is None or self.write_failure:
             return
