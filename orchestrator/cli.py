@@ -395,6 +395,9 @@ def _sweep_in(args, plan, out, stable, tol, lock) -> int:
     previous = signal.signal(signal.SIGTERM, _terminate_as_exit) if main_thread else None
     try:
         client, cluster = make_client(args.scheduler, args.workers, args.scheduler_timeout)
+        from .studies import runner
+
+        runner.step_timeout = args.step_timeout  # each run's, in its supervised child
         try:
             result = run_sweep(plan, out, client, stable, tol, margin_tol=args.margin_tol,
                                lock=lock)
@@ -709,6 +712,9 @@ def make_parser() -> argparse.ArgumentParser:
                                            "(SCHEME://HOST:PORT, e.g. tcp://127.0.0.1:8786)")
     where.add_argument("--workers", type=option_int, help="workers of the embedded LocalCluster, "
                                                    "1 to 4 per core (default: the cores)")
+    sw.add_argument("--step-timeout", type=option_float, default=None, metavar="SECONDS",
+                    help="a run that makes no progress for this long is stopped, a failed "
+                         "row (default 120; 0: never); see docs/failures.md")
     sw.add_argument("--scheduler-timeout", type=option_float, default=5.0, metavar="SECONDS",
                     help="how long to wait for --scheduler to answer and to have a worker "
                          "(default 5 s)")

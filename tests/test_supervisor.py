@@ -198,3 +198,36 @@ def test_a_well_behaved_run_is_the_same_supervised_or_not(misbehaving_system, tm
     assert done.returncode == 0, done.stderr
     assert (a / "results.csv").read_bytes() == (b / "results.csv").read_bytes()
     assert json.loads((a / "metrics.json").read_text())["completed"] is True
+
+
+def test_a_sweep_run_whose_fmu_crashes_or_hangs_is_one_failed_row_with_its_reason(
+        misbehaving_system, tmp_path):
+    """Modes 0 (well), 1 (segfault at t = 0.1 s) and 4 (sleeps at t = 0.1 s): three rows,
+    the two bad ones failed, each saying what happened; no worker lost and retried."""
+    import csv
+
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(f"""name = "bad"
+system = "{misbehaving_system}"
+[simulation]
+stop_time = 0.2
+step_size = 1e-3
+algorithm = "jacobi"
+[start_values]
+"bad.at" = 0.1
+""")
+    out = tmp_path / "sweep"
+    done = subprocess.run(
+        [sys.executable, "-m", "robocosim.orchestrator.cli", "sweep", str(scenario),
+         "--step-sizes", "1e-3", "--param", "bad.mode=0,1,4", "--workers", "1",
+         "--step-timeout", "2", "--output-dir", str(out)],
+        capture_output=True, text=True, timeout=240, cwd=ROOT)
+    rows = {json.loads(r["params"])["bad.mode"]: r
+            for r in csv.DictReader(open(out / "runs.csv"))}
+    assert set(rows) == {0, 1, 4}, done.stderr
+    assert rows[0]["status"] == "ok", rows[0]
+    assert rows[1]["status"] == "failed"
+    assert "bad: fmi2DoStep at t = 0.1 s crashed (SIGSEGV)" in rows[1]["error"], rows[1]
+    assert rows[4]["status"] == "failed"
+    assert "made no progress for 2 s (--step-timeout)" in rows[4]["error"], rows[4]
+    assert "KilledWorker" not in done.stderr

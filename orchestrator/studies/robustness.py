@@ -157,6 +157,19 @@ def run_one(spec: dict) -> dict:
     return row
 
 
+def _warm_cache(spec: dict) -> None:
+    """The scenario and its fit into this worker's cache before the run's child forks
+    (runner.supervised): every child of the worker inherits them."""
+    from . import worker_cache
+    from .sweep import scenario_of
+
+    sc = scenario_of(spec)
+    worker_cache.fitted(sc, spec["inputs"])
+
+
+run_one.prepare = _warm_cache
+
+
 def count_runs(plan: RobustnessPlan) -> int:
     """Runs the plan makes at most (the bisection's rounds at their most)."""
     n_cfg = len(plan.configs())

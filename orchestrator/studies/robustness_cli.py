@@ -78,6 +78,9 @@ def add_parser(sub, common) -> None:
                                            "(SCHEME://HOST:PORT)")
     where.add_argument("--workers", type=option_int,
                        help="workers of the embedded LocalCluster (default: the cores)")
+    p.add_argument("--step-timeout", type=option_float, default=None, metavar="SECONDS",
+                   help="a run that makes no progress for this long is stopped, a failed "
+                        "row (default 120; 0: never); see docs/failures.md")
     p.add_argument("--scheduler-timeout", type=option_float, default=5.0, metavar="SECONDS",
                    help="how long to wait for --scheduler and a worker (default 5 s)")
     p.add_argument("--output-dir", required=True,
@@ -254,6 +257,9 @@ def _study_in(args, plan, notes, out) -> int:
     try:
         client = LazyClient(lambda: make_client(args.scheduler, args.workers,
                                                 args.scheduler_timeout))
+        from . import runner
+
+        runner.step_timeout = args.step_timeout  # each run's, in its supervised child
         try:
             result = run_study(plan, out, client)
         finally:

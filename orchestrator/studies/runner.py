@@ -79,14 +79,49 @@ def make_client(scheduler: str | None = None, workers: int | None = None,
     return client, cluster
 
 
+#: seconds without progress after which a study's run is stopped (--step-timeout of sweep
+#: and robustness sets it; None: supervisor.STEP_TIMEOUT; 0: never)
+step_timeout: float | None = None
+
+
+def supervised(task, spec: dict, timeout: float | None):
+    """`task(spec)` in a child process of the worker (supervisor.py): an FMU that crashes,
+    exits or hangs (no progress for `timeout` s) costs the row, not the worker (Dask would
+    retry the task on others, each dying in turn). ``task.prepare(spec)``, when the task
+    has it, runs first in the worker, so its caches (worker_cache) serve every child."""
+    from .. import supervisor
+
+    if not supervisor.available():
+        return task(spec)
+    prepare = getattr(task, "prepare", None)
+    if prepare is not None:
+        try:
+            prepare(spec)
+        except Exception:  # said by the run itself, in its row
+            pass
+    out = supervisor.supervise(lambda: task(spec), step_timeout=(
+        supervisor.STEP_TIMEOUT if timeout is None else timeout))
+    if out.said is not None:
+        how, value = out.said
+        if how == "raise":
+            raise value
+        return value
+    row = {k: spec.get(k) for k in AXES}
+    row.update(run_key=spec["run_key"], inputs=spec["inputs"], status="failed",
+               error=out.reason, worker=f"{os.uname().nodename}:{os.getpid()}")
+    return row
+
+
 def execute(client, task, specs, table, progress: Progress | None = None, judge=None):
-    """Submit `task(spec)` for every spec whose run_key is not yet in `table`; add each
-    row as it arrives (``row["stable"] = judge(row)`` when a judge is given). A task the
-    engine gave up on (its workers kept dying) is a row with the engine's error."""
+    """Submit `task(spec)` for every spec whose run_key is not yet in `table`, each in a
+    supervised child of its worker (:func:`supervised`); add each row as it arrives
+    (``row["stable"] = judge(row)`` when a judge is given). A task the engine gave up on
+    is a row with the engine's error."""
     from dask.distributed import as_completed
 
     todo = list({s["run_key"]: s for s in specs if s["run_key"] not in table.rows}.values())
-    futures = {client.submit(task, s, key=f"run-{s['run_key']}", pure=False): s
+    futures = {client.submit(supervised, task, s, step_timeout, key=f"run-{s['run_key']}",
+                             pure=False): s
                for s in todo}
     for future in as_completed(futures):
         spec = futures[future]

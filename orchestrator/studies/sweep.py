@@ -248,6 +248,18 @@ def run_one(spec: dict) -> dict:
     return row
 
 
+def _warm_cache(spec: dict) -> None:
+    """The scenario and its fit into this worker's cache before the run's child forks
+    (runner.supervised): every child of the worker inherits them."""
+    from . import worker_cache
+
+    sc = scenario_of(spec)
+    worker_cache.fitted(sc, spec["inputs"])
+
+
+run_one.prepare = _warm_cache
+
+
 #: a margin_error that says the margin does not apply (no Python controller to kick, an FMU
 #: without state get/set): the run is judged by the thresholds alone, not called unstable
 NOT_APPLICABLE = "not applicable: "
