@@ -241,6 +241,8 @@ class ImplicitAlgorithm:
                 scale[j] = abs(v)
         repeat = self.max_iterations > 1
         states = [self._get_state(p, t) for p in self.ports] if repeat else None
+        if not self.steps and states is not None and self.hold == "mean":
+            self._refuse_mean_hold_on_feedthrough(t, h, start, states)
         previous, self.previous = self.previous, start
         guess = start if previous is None or self.first_guess == "start" else \
             [2.0 * a - b for a, b in zip(start, previous)]  # linear, through u_k-1 and u_k
@@ -295,6 +297,45 @@ class ImplicitAlgorithm:
                     f"gave other outputs ({', '.join(changed)}): the FMU does not restore its "
                     "whole state, which algorithm 'implicit' needs; use jacobi or gauss-seidel",
                     p.name)
+
+    def _refuse_mean_hold_on_feedthrough(self, t, h, start, states):
+        """The mean hold's fixed point g = F((u_k + g) / 2) is the loop's solution only where
+        no output depends on a coupled input at the same instant: a direct feedthrough
+        (y = D u) at t_k+1 gives D (u_k + g) / 2, not D g, and an algebraic loop would
+        "converge" to a wrong point (two gains 0.5 and 1: to 0.07 instead of 0). Found at
+        the first step: each port's coupled inputs kicked by d, its outputs after steps of
+        h and h / 2 from the saved state. A state's response grows with the step (about
+        halves at h / 2), a feedthrough's does not (the same at h / 2): a ratio above 3/4
+        is a feedthrough, and the mean hold is refused by name. FMI 2.0 leaves the
+        dependencies optional (absent: on every input), so the FMU is asked, not its
+        model description. An FMU that cannot take the half step is not asked."""
+        for (p, idx), state in zip(((p, idx) for stage in self.stages for p, idx in stage),
+                                   states):
+            if not idx or not p.slave.capabilities.canHandleVariableCommunicationStepSize:
+                continue
+            change = {}
+            for dt in (h, 0.5 * h):
+                outputs = []
+                for kick in (0.0, 1.0):
+                    self._set_state(p, state, t)
+                    for j in idx:
+                        dst, di = self.transfers[j][:2]
+                        dst[di] = start[j] + kick * 1e-6 * max(1.0, abs(start[j]))
+                    if p.set(p.component, p.in_vrs, p.n_in, p.in_buf) > 1 \
+                            or p.do_step(p.component, t, dt, 1) > 1:
+                        return  # said by the iteration itself, with the FMU's words
+                    read_outputs(p, t + dt)
+                    outputs.append(list(p.out_buf))
+                change[dt] = [b - a for a, b in zip(*outputs)]
+            self._set_state(p, state, t)
+            for name, full, half in zip(p.out_names, change[h], change[0.5 * h]):
+                if full != 0.0 and abs(half) > 0.75 * abs(full):
+                    raise StepFailure(
+                        f"implicit_hold = \"mean\": {p.name}.{name} depends on {p.name}'s "
+                        "coupled inputs at the same instant (a direct feedthrough: its "
+                        "response to them does not shrink with the step), so the loop is "
+                        "algebraic and the mean hold's fixed point is not its solution; set "
+                        "implicit_hold = \"end\"", p.name)
 
     @staticmethod
     def _get_state(p, t):
