@@ -34,7 +34,8 @@ FLAG_USES = {
     "canGetAndSetFMUstate": "step rejection and retry (step_rejection = true), "
                             "implicit coupling (algorithm = \"implicit\")",
     "canInterpolateInputs": "coupling = \"input-derivatives\"",
-    "canHandleVariableCommunicationStepSize": "retrying a rejected step with a smaller step",
+    "canHandleVariableCommunicationStepSize": "retrying a rejected step with a smaller step, "
+                                              "algorithm \"ecco\" (it varies the step)",
     "canBeInstantiatedOnlyOncePerProcess": "(if true) a second instance in one process, "
                                            "parallel runs in one worker",
     "needsExecutionTool": "(if true) a tool the FMU calls must be installed",
@@ -791,6 +792,22 @@ def _check_instantiation(md, path, inst, replace, fit):
                                 f"instances {', '.join(twins)} use it")
 
 
+#: what a scenario's algorithm and options need of every FMU, the one table `check` shows and
+#: `run` refuses by: (flag, does the scenario need it, what the scenario asks for)
+NEEDS = (
+    ("canGetAndSetFMUstate", lambda sc: getattr(sc, "step_rejection", False),
+     "the scenario asks for step rejection and retry with a smaller step"),
+    ("canHandleVariableCommunicationStepSize", lambda sc: getattr(sc, "step_rejection", False),
+     "the scenario asks for step rejection and retry with a smaller step"),
+    ("canGetAndSetFMUstate", lambda sc: getattr(sc, "algorithm", "") == "implicit",
+     "algorithm 'implicit' repeats each step from saved FMU states; use jacobi or "
+     "gauss-seidel"),
+    ("canHandleVariableCommunicationStepSize", lambda sc: getattr(sc, "algorithm", "") == "ecco",
+     "algorithm 'ecco' varies the communication step (FMI 2.0 4.3.1: an FMU that cannot "
+     "handle it steps at its fixed step only); use jacobi or gauss-seidel"),
+)
+
+
 def capability_rows(md, scenario, any_interpolates=True):
     """(flag, value, what it is used for, problem or None, note or None) for one FMU.
 
@@ -803,14 +820,9 @@ def capability_rows(md, scenario, any_interpolates=True):
     for flag, use in FLAG_USES.items():
         value = getattr(cs, flag, None)
         problem = note = None
-        if flag in ("canGetAndSetFMUstate", "canHandleVariableCommunicationStepSize") \
-                and getattr(scenario, "step_rejection", False) and not value:
-            problem = (f"{cs.modelIdentifier}: {flag} is false, but the scenario asks for "
-                       "step rejection and retry with a smaller step")
-        if flag == "canGetAndSetFMUstate" and not value \
-                and getattr(scenario, "algorithm", "") == "implicit":
-            problem = (f"{cs.modelIdentifier}: {flag} is false, but algorithm 'implicit' "
-                       "repeats each step from saved FMU states; use jacobi or gauss-seidel")
+        for needed, needs, asked in NEEDS:
+            if needed == flag and not value and needs(scenario):
+                problem = f"{cs.modelIdentifier}: {flag} is false, but {asked}"
         if flag == "canInterpolateInputs" and wants_derivatives and not value:
             if any_interpolates:
                 note = "gets its inputs held (zero-order hold)"
