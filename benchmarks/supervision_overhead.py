@@ -29,7 +29,7 @@ SIM2 = ROOT / "scenarios" / "sim2_task_space.toml"
 
 def run_once(out: Path, supervised: bool, stop_time: float) -> tuple[float, float]:
     env = {**os.environ, "ROBOCOSIM_IN_PROCESS": "0" if supervised else "1"}
-    cmd = [sys.executable, "-m", "robocosim.orchestrator.cli", "run", str(SIM2), "--no-plots",
+    cmd = [sys.executable, "-m", "robocosim", "run", str(SIM2), "--no-plots",
            "--output-dir", str(out), "--overwrite", "--stop-time", str(stop_time)]
     t0 = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 from conftest import ROOT, write_ssd
-from robocosim.orchestrator.cli import main
+from robocosim.orchestrator.cli.main import main
 from test_supervisor import MD
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT, write_ssd
-from robocosim.orchestrator.cli import main
+from robocosim.orchestrator.cli.main import main
 
 
 @pytest.fixture(scope="module")

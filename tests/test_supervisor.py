@@ -77,7 +77,7 @@ def misbehaving_system(tmp_path_factory) -> Path:
 
 
 def _command(system, out, mode, *more):
-    return [sys.executable, "-m", "robocosim.orchestrator.cli", "run", str(system),
+    return [sys.executable, "-m", "robocosim", "run", str(system),
             "--output-dir", str(out), "--no-plots", "--set", f"bad.mode={mode}",
             "--set", "bad.at=0.1", "--stop-time", "0.2", "--step-size", "1e-3", *more]
 
@@ -218,7 +218,7 @@ algorithm = "jacobi"
 """)
     out = tmp_path / "sweep"
     done = subprocess.run(
-        [sys.executable, "-m", "robocosim.orchestrator.cli", "sweep", str(scenario),
+        [sys.executable, "-m", "robocosim", "sweep", str(scenario),
          "--step-sizes", "1e-3", "--param", "bad.mode=0,1,4", "--workers", "1",
          "--step-timeout", "2", "--output-dir", str(out)],
         capture_output=True, text=True, timeout=240, cwd=ROOT)

@@ -7,8 +7,8 @@ from __future__ import annotations
 import os
 import sys
 
-from ..errors import ScenarioError
-from .table import AXES
+from ..common.errors import ScenarioError
+from ..outputs.run_table import AXES
 
 
 class Progress:
@@ -89,7 +89,7 @@ def supervised(task, spec: dict, timeout: float | None):
     exits or hangs (no progress for `timeout` s) costs the row, not the worker (Dask would
     retry the task on others, each dying in turn). ``task.prepare(spec)``, when the task
     has it, runs first in the worker, so its caches (worker_cache) serve every child."""
-    from .. import supervisor
+    from ..run import supervisor
 
     if not supervisor.available():
         return task(spec)
