@@ -69,7 +69,10 @@ def _declared_version(path: Path) -> str:
     try:
         with zipfile.ZipFile(path) as z:
             _check_sizes(path, z.infolist())  # open_slave calls this before check_fmu
-            root = ET.fromstring(z.read("modelDescription.xml"))
+            raw = z.read("modelDescription.xml")
+        _check_no_entities(path, raw)
+        root = ET.fromstring(raw)
+        _check_unit_factors(path, raw)
     except KeyError:
         raise FmuError(f"{path}: no modelDescription.xml in the FMU") from None
     except (zipfile.BadZipFile, OSError) as err:
@@ -77,6 +80,58 @@ def _declared_version(path: Path) -> str:
     except ET.ParseError as err:
         raise FmuError(f"{path}: modelDescription.xml is not well-formed XML: {err}") from None
     return root.get("fmiVersion", "?")
+
+
+def _line(text: str, index: int) -> int:
+    return text.count("\n", 0, index) + 1
+
+
+def _check_no_entities(path: Path, raw: bytes) -> None:
+    """A DOCTYPE with entity declarations is refused before any parser sees it: an
+    external entity (<!ENTITY x SYSTEM "file:///etc/passwd">) would read a file, nested
+    internal ones expand exponentially; no FMI model description needs either."""
+    import re
+
+    text = raw.decode("utf-8", "replace")
+    found = re.search(r"<!(DOCTYPE|ENTITY)\b", text)
+    if found:
+        kind = "external entities are not allowed" if re.search(
+            r"<!ENTITY[^>]*\b(SYSTEM|PUBLIC)\b", text) else "entity declarations are not allowed"
+        raise FmuError(f"{path}: modelDescription.xml line {_line(text, found.start())}: "
+                       f"<!{found.group(1)} ...>: {kind} in a model description")
+
+
+def _check_unit_factors(path: Path, raw: bytes) -> None:
+    """FMI 2.0 2.2.2: a value in the unit is factor * v + offset in SI. A factor of 0 (or
+    denormal: below 2.2e-308, its inverse overflows) makes every value 0 in SI and cannot be
+    inverted; NaN or inf makes every value so: each is an invalid unit definition, refused
+    with the line it is on."""
+    import math
+    import re
+    import sys
+
+    text = raw.decode("utf-8", "replace")
+    for unit in re.finditer(r"<Unit\b[^>]*?\bname\s*=\s*[\"']([^\"']*)[\"'][^>]*?(/?)>", text):
+        if unit.group(2):
+            continue  # <Unit name="..."/>: no BaseUnit
+        end = text.find("</Unit>", unit.end())
+        body = text[unit.end():end if end >= 0 else len(text)]
+        base = re.search(r"<BaseUnit\b[^>]*>", body)
+        if base is None:
+            continue
+        factor = re.search(r"\bfactor\s*=\s*[\"']([^\"']*)[\"']", base.group(0))
+        if factor is None:
+            continue
+        try:
+            value = float(factor.group(1))
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value) or abs(value) < sys.float_info.min:
+            line = _line(text, unit.end() + base.start())
+            raise FmuError(f"{path}: modelDescription.xml line {line}: unit "
+                           f"'{unit.group(1)}': factor=\"{factor.group(1)}\" is not a valid "
+                           "unit definition (FMI 2.0 2.2.2: SI value = factor * value + "
+                           "offset; a factor must be finite and nonzero)")
 
 
 #: sha256 of an FMU's bytes -> its checked model description: a run checks each FMU when
@@ -114,6 +169,11 @@ def _check_fmu(path: Path) -> object:
         raise FmuError(f"{path}: FMU file not found" + (f"; {why}" if why else ""))
     if path.is_dir():
         raise FmuError(f"{path}: is a folder, expected an .fmu file")
+    from ..common.bounded_read import not_regular
+
+    kind = not_regular(path)
+    if kind is not None:  # a FIFO would block the zip reader for ever
+        raise FmuError(f"{path}: {kind}, not a regular file; an FMU is a zip file")
     names = _check_zip(path)
     version = _declared_version(path)
     if version not in SUPPORTED_FMI_VERSIONS:

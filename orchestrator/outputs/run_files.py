@@ -104,6 +104,9 @@ def run_metadata(scenario, execution=None, result=None, packages=None) -> dict:
             packages=packages or package_versions())
         if hasattr(execution.algorithm, "options"):  # e.g. implicit's, defaults included
             meta["algorithm_options"] = execution.algorithm.options()
+        notes = list(getattr(getattr(execution, "fit", None), "notes", None) or [])
+        if notes:  # what `check` notes (a negative unit factor, a unit redefined): kept too
+            meta["fit_notes"] = notes
     if result is not None:
         meta.update(controller=result.controller, initial_state=result.initial_state,
                     completed=result.completed, stop_reason=result.stop_reason,

@@ -299,7 +299,10 @@ def _unusual_units(inst, md) -> list[str]:
             f"{usual[name].base_unit()}; its own definition is used ([ports] factor = ... "
             "overrides it)"
             for name, u in units_of(md).items()
-            if name in usual and not _same_but_rad(u, usual[name])]
+            if name in usual and not _same_but_rad(u, usual[name])] + [
+        f"{inst}: {md.modelName} defines '{name}' with a negative factor ({u.base_unit()}): "
+        "its values are converted with their sign flipped against SI"
+        for name, u in units_of(md).items() if u.factor < 0]
 
 
 def _same_but_rad(a, b) -> bool:

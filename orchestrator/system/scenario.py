@@ -341,9 +341,17 @@ def _check_section(path, text, section: str, table: dict) -> None:
 
 
 def load_scenario(path) -> Scenario:
+    from ..common.bounded_read import (
+        MAX_SCENARIO_BYTES,
+        MAX_TOML_DEPTH,
+        read_regular,
+        toml_depth,
+    )
+
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8").removeprefix("\ufeff")  # TOML is UTF-8
+        text = read_regular(path, "scenario", MAX_SCENARIO_BYTES, ScenarioError).decode(
+            "utf-8").removeprefix("\ufeff")  # TOML is UTF-8
     except UnicodeDecodeError as err:
         raise ScenarioError(f"{path}: not a UTF-8 text file (byte {err.start}: "
                             f"{err.object[err.start:err.start + 1]!r}); a scenario is TOML, "
@@ -352,10 +360,15 @@ def load_scenario(path) -> Scenario:
         raise ScenarioError(f"{path}: scenario file not found") from None
     except OSError as err:
         raise ScenarioError(f"{path}: cannot read scenario: {err.strerror}") from None
+    if toml_depth(text) > MAX_TOML_DEPTH:
+        raise ScenarioError(f"{path}: tables or arrays nested more than {MAX_TOML_DEPTH} deep; "
+                            "a scenario needs a few levels")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: malformed TOML: {err}") from None
+    except RecursionError:  # nesting the bracket count does not see
+        raise ScenarioError(f"{path}: nested too deep to read") from None
     _check_section(path, text, "", data)
     for section in ("simulation", "controller", "initial_state", "output"):
         _check_section(path, text, section, data.get(section, {}))

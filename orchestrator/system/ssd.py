@@ -33,6 +33,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from ..common.bounded_read import not_regular, read_regular
 from ..common.errors import SystemError_
 from ..core.slave import close_matches
 from ..core.structure import (  # noqa: F401  (the SSD layer's names, read by its users)
@@ -102,6 +103,10 @@ class _Source:
                                "SystemStructure.ssd" + (" (this is an FMU)"
                                                         if path.suffix.lower() == ".fmu"
                                                         else ""))
+        kind = not_regular(path)
+        if kind is not None:  # a FIFO would block the reader for ever
+            raise SystemError_(f"{path}: {kind}, not a regular file; a system is read from "
+                               "an .ssd or .ssp file or a folder")
         if path.suffix.lower() == ".ssp":
             self.tmp = tempfile.TemporaryDirectory(prefix="robocosim_ssp_")
             _extract_ssp(path, Path(self.tmp.name))
@@ -132,7 +137,7 @@ class _Source:
         if size > MAX_XML_BYTES:
             raise SystemError_(f"{where}: '{relative}' has {size} bytes, more than the "
                                f"{MAX_XML_BYTES} a parameter file may have")
-        return p.read_bytes(), p
+        return read_regular(p, "parameter file", MAX_XML_BYTES, SystemError_), p
 
 
 def _extract_ssp(path: Path, dest: Path) -> None:
@@ -395,7 +400,7 @@ def read_system(path) -> SystemStructure:
     src = _Source(path)
     where = str(path if path.suffix.lower() in (".ssd", ".ssp") else src.ssd)
     try:
-        data = src.ssd.read_bytes()
+        data = read_regular(src.ssd, "system description", MAX_XML_BYTES, SystemError_)
     except OSError as err:
         raise SystemError_(f"{src.ssd}: cannot read: {err.strerror}") from None
     root = _parse_xml(data, where)
