@@ -83,6 +83,11 @@ def main(argv=None) -> int:
 
     if not faulthandler.is_enabled():  # an FMU that crashes the process: say where
         faulthandler.enable()
+    for stream in (sys.stdout, sys.stderr):  # a path the terminal cannot show, escaped
+        try:
+            stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError):  # not a TextIOWrapper (a test's capture)
+            pass
     parser = make_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(join_negative_values(parser, argv))

@@ -117,6 +117,37 @@ def _extract(path: Path) -> str:
         raise
 
 
+#: ELF e_machine -> the architecture's name (the System V ABI's table, the common ones)
+_ELF_MACHINES = {3: "x86 (32-bit)", 62: "x86-64", 40: "ARM (32-bit)", 183: "AArch64",
+                 243: "RISC-V", 8: "MIPS", 21: "PowerPC 64"}
+_HOST_MACHINES = {"x86_64": 62, "amd64": 62, "i386": 3, "i686": 3, "aarch64": 183,
+                  "arm64": 183, "armv7l": 40, "riscv64": 243, "ppc64le": 21}
+
+
+def _binary_mismatch(unzip_dir, identifier: str) -> str:
+    """Why the FMU's library cannot load when it is built for another architecture (the
+    loader says only "cannot open shared object file" or "wrong ELF class"); "" if not."""
+    import platform as host
+
+    from fmpy import platform, sharedLibraryExtension
+
+    lib = Path(unzip_dir) / "binaries" / platform / f"{identifier}{sharedLibraryExtension}"
+    try:
+        head = lib.read_bytes()[:20]
+    except OSError:
+        return ""
+    if len(head) < 20 or head[:4] != b"\x7fELF":
+        return ""
+    machine = int.from_bytes(head[18:20], "little" if head[5] == 1 else "big")
+    bits = {1: 32, 2: 64}.get(head[4], 0)
+    here = _HOST_MACHINES.get(host.machine().lower())
+    if here is None or (machine == here and bits == (64 if "64" in host.machine() else 32)):
+        return ""
+    return (f"binaries/{platform}/{lib.name} is built for "
+            f"{_ELF_MACHINES.get(machine, f'ELF machine {machine}')} ({bits}-bit), this "
+            f"machine is {host.machine()}")
+
+
 def close_matches(name: str, candidates) -> str:
     near = difflib.get_close_matches(name, list(candidates), n=3, cutoff=0.5)
     return f" (close: {', '.join(near)})" if near else ""
@@ -170,9 +201,13 @@ class Fmi2Slave:
             self._fmu.instantiate(callbacks=_CALLBACKS, loggingOn=logging_on)
         except Exception as err:
             self._finaliser.run()  # fmpy keeps the library of a failed instantiation loaded
+            why = _binary_mismatch(self._unzip_dir, md.coSimulation.modelIdentifier)
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
             _ONCE_PER_PROCESS.pop(md.guid, None)
-            raise FmuError(f"{self.path}: cannot instantiate '{instance_name}': {err}") from None
+            said = "; ".join(" ".join(m.split()) for m in recent_messages.get(instance_name, ()))
+            raise FmuError(f"{self.path}: cannot instantiate '{instance_name}': {err}"
+                           + (f" (the FMU said: {said})" if said else "")
+                           + (f" ({why})" if why else "")) from None
         f = self._fmu._functions
         self.component = self._fmu.component
         # raw ctypes functions for the stepping loop: they return the status
