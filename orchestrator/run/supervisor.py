@@ -71,11 +71,13 @@ class Channel:
         self.sock = sock
         self.lock = threading.Lock()
 
-    def send(self, kind: bytes, payload=b"") -> None:
+    def send(self, kind: bytes, *parts) -> None:
+        """One frame of the parts' bytes (bytes or memoryviews of bytes, not copied)."""
         with self.lock:
-            self.sock.sendall(_FRAME.pack(kind, len(payload)))
-            if len(payload):
-                self.sock.sendall(payload)
+            self.sock.sendall(_FRAME.pack(kind, sum(len(p) for p in parts)))
+            for p in parts:
+                if len(p):
+                    self.sock.sendall(p)
 
     def receive(self) -> tuple[bytes, bytes]:
         head = self._exactly(_FRAME.size)
@@ -106,7 +108,7 @@ class PipeSink:
         import numpy as np
 
         data = np.ascontiguousarray(table, dtype=np.float64)
-        self.channel.send(b"B", _WIDTH.pack(data.shape[1]) + data.tobytes())
+        self.channel.send(b"B", _WIDTH.pack(data.shape[1]), memoryview(data).cast("B"))
 
     @property
     def failure(self) -> str | None:
@@ -239,8 +241,8 @@ class _Watch:
         self.last_t = float("-inf")  # the time of the last row in results.csv
         self.step_timeout, self.grace = step_timeout, grace
         self.buffer = bytearray()
-        self.file = None
-        self.write_failure = ""
+        self.file = None  # the CsvStreamWriter of results.csv (its own thread)
+        self.told_failure = False
         self.out = Outcome()
         self.rows_closed = False
         self.requests = []  # stop signals received, not yet passed on
@@ -264,7 +266,7 @@ class _Watch:
             for s, handler in previous.items():
                 signal.signal(s, handler)
             if self.file is not None:
-                self.file.close()
+                self._close_file()
         self.out.wall = time.monotonic() - wall0
         return self.out
 
@@ -289,6 +291,7 @@ class _Watch:
             mark = bytes(self.shared[0:48])
             if data or mark != last_mark:
                 last_mark, last_progress = mark, now
+            self._said_failure()
             for signum in self.requests:  # passed on once each; then a grace time
                 self._signal(signum)
                 if self.out.signum is None:
@@ -348,56 +351,45 @@ class _Watch:
         elif kind == b"H":
             path, header, *self.layout = pickle.loads(payload)
             self.out.csv = Path(path)
-            self.file = open(path, "wb", buffering=0)
-            self.file.write(header.encode())
-            self.written = self.file.tell()  # bytes of whole rows in the file
+            from ..core.observers import CsvStreamWriter
+
+            # formatted and written on a thread of its own: the socket is read on at once
+            self.file = CsvStreamWriter(Path(path), header)
         elif kind == b"E":
-            if self.file is not None:
-                self.file.close()
-                self.file = None
+            failure = self._close_file() if self.file is not None else None
             self.rows_closed = True  # the FMUs are freed: the timeout is over
-            self._tell(b"A", self.write_failure)
+            self._tell(b"A", failure or "")
         elif kind == b"D":
             self.out.said = pickle.loads(payload)
 
     def _write_block(self, payload):
         import numpy as np
 
-
-        if self.file is None or self.write_failure:
+        if self.file is None:
             return
         width = _WIDTH.unpack_from(payload)[0]
         table = np.frombuffer(payload, dtype=np.float64, offset=_WIDTH.size).reshape(-1, width)
         self._write_table(table)
 
     def _write_table(self, table):
-        from ..core.observers import format_rows
-
-        if not len(table):
+        if not len(table) or self.file is None:
             return
-        data = memoryview(format_rows(table))
-        done = 0
-        try:
-            while done < len(data):  # an unbuffered write may take part of the block
-                n = self.file.write(data[done:])
-                if not n:
-                    raise OSError(28, "No space left on device")
-                done += n
-            self.written += len(data)
-        except OSError as err:  # whole rows only (observers.CsvStreamWriter's rule)
-            whole = bytes(data[:done]).rfind(b"\n") + 1
-            try:
-                self.file.truncate(self.written + whole)
-                self.written += whole
-            except OSError:
-                whole = 0
-            kept = bytes(data[:whole]).count(b"\n")
-            lost_from = table[min(kept, len(table) - 1), 0]
-            self.write_failure = (f"{self.out.csv}: {err.strerror or err}: the rows from "
-                                  f"t = {lost_from:.10g} s on are not in it")
-            self._tell(b"F", self.write_failure)
-            return
+        self.file.put(table)
         self.last_t = table[-1, 0]
+        self._said_failure()
+
+    def _said_failure(self):
+        """A write failure of results.csv (a full disk), told to the child at once (F): its
+        recorder stops the run as with its own writer."""
+        failure = self.file.failure if self.file is not None else None
+        if failure and not self.told_failure:
+            self.told_failure = True
+            self._tell(b"F", failure)
+
+    def _close_file(self) -> str | None:
+        writer, self.file = self.file, None
+        writer.close()  # waits for the rows queued
+        return writer.failure
 
     def _tell(self, kind: bytes, text: str) -> None:
         data = text.encode()
