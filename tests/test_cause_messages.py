@@ -10,7 +10,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, STEPPERS
 from test_bounded_inputs import _fmu_with
 from test_supervisor import MD, SSD
 
@@ -77,3 +77,27 @@ def test_a_path_the_terminal_cannot_encode_is_printed_escaped_not_a_traceback(tm
     assert done.returncode == 0 and "Traceback" not in text, text
     assert "r\\udce9sultat\\udcff" in text or "r\\xe9sultat" in text, text
     assert (out / "metrics.json").is_file()
+
+
+@pytest.mark.parametrize("stepper", STEPPERS)
+def test_a_failing_get_real_names_the_variables(tmp_path, stepper):
+    _fmu_with(tmp_path, MD)
+    (tmp_path / "SystemStructure.ssd").write_text(SSD)
+    done = subprocess.run([sys.executable, "-m", "robocosim", "run", str(tmp_path),
+                           "--stop-time", "0.2", "--step-size", "1e-3", "--no-plots",
+                           "--set", "bad.mode=8", "--set", "bad.at=0.1", "--stepper", stepper,
+                           "--output-dir", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert done.returncode == 1, done.stderr
+    assert "bad: fmi2GetReal of y returned error (outputs refused on purpose) at t = 0.101 s" \
+        in done.stderr, done.stderr
+
+
+def test_an_instance_name_with_a_dot_is_refused_when_the_system_is_read(tmp_path):
+    _fmu_with(tmp_path, MD)
+    (tmp_path / "SystemStructure.ssd").write_text(SSD.replace('name="bad"', 'name="bad.one"')
+                                                  .replace('startElement="bad"',
+                                                           'startElement="bad.one"'))
+    done = _run(tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert "component name 'bad.one' has a dot" in done.stderr, done.stderr

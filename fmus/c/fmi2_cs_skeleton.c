@@ -8,7 +8,8 @@
  *   static int model_step(double *r, double t, double h, char *msg, size_t n)  0 = ok
  * and may define MODEL_TERMINATE (then static int model_terminate(const double *r, char *msg,
  * size_t n), nonzero = fmi2Error) and MODEL_FREE (static void model_free(const double *r),
- * called by fmi2FreeInstance), and HAS_INPUT_DERIVATIVES: then fmi2SetRealInputDerivatives (order 1) stores
+ * called by fmi2FreeInstance), MODEL_GET_FAILS (static int model_get_fails(const double *r),
+ * nonzero: fmi2GetReal returns fmi2Error), and HAS_INPUT_DERIVATIVES: then fmi2SetRealInputDerivatives (order 1) stores
  * d/dt of inputs in the array der[N_REAL] the model reads as `model_der`, reset to zero
  * after each step (FMI 2.0: derivatives apply to the next step only).
  * Used by robocosim for the vendor-style motor FMU and the benchmark FMUs.
@@ -128,6 +129,12 @@ fmi2Status fmi2Reset(fmi2Component c) {
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
     Instance *x = (Instance *)c;
     size_t k;
+#ifdef MODEL_GET_FAILS
+    if (model_get_fails(x->r)) {
+        logmsg(x, fmi2Error, "logStatusError", "outputs refused on purpose");
+        return fmi2Error;
+    }
+#endif
     for (k = 0; k < n; k++) {
         if (vr[k] >= N_REAL) return fmi2Error;
         v[k] = x->r[vr[k]];

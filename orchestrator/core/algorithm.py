@@ -25,8 +25,17 @@ class StepFailure(SimulationError):
 
 def _fail(port, call, status, t):
     port.slave.note_status(status)
-    raise StepFailure(f"{port.slave.describe_failure(call, status)} at t = {t:.10g} s",
-                      port.name)
+    raise StepFailure(f"{port.slave.describe_failure(call + variables_of(port, call), status)}"
+                      f" at t = {t:.10g} s", port.name)
+
+
+def variables_of(port, call: str) -> str:
+    """' of i1, i2' for a get or set of a port's variables (the call names no more)."""
+    names = port.out_names if "Get" in call else port.in_names if "Set" in call else ()
+    if not names:
+        return ""
+    shown = ", ".join(names[:6]) + (f" and {len(names) - 6} more" if len(names) > 6 else "")
+    return f" of {shown}"
 
 
 def read_outputs(port, t):

@@ -425,6 +425,11 @@ def read_system(path) -> SystemStructure:
                                "flat systems of FMU components)")
         if name in components:
             raise SystemError_(f"{here}: component name '{name}' is used twice")
+        if name and "." in name:  # instance.variable would be ambiguous (--set, results)
+            raise SystemError_(f"{here}: component name '{name}' has a dot: robocosim names "
+                               "variables instance.variable (--set, [ports], results.csv), "
+                               "so an instance name cannot hold one; rename it (e.g. "
+                               f"'{name.replace('.', '_')}')")
         if el.get("type", FMU_TYPE) != FMU_TYPE:
             raise SystemError_(f"{here}: component '{name}' is of type '{el.get('type')}', "
                                f"not an FMU ({FMU_TYPE})")

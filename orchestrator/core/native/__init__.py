@@ -184,9 +184,11 @@ class NativeStepper:
 
             bad = [n for n, v in zip(p.out_names, p.out_buf) if not math.isfinite(v)]
             return f"{p.name}: non-finite output {', '.join(bad)} at t = {t:.10g} s", p.name
+        from ..algorithm import variables_of
+
         p.slave.note_status(self.failure.status)
-        return (f"{p.slave.describe_failure(call, self.failure.status)} at t = {t:.10g} s",
-                p.name)
+        return (f"{p.slave.describe_failure(call + variables_of(p, call), self.failure.status)}"
+                f" at t = {t:.10g} s", p.name)
 
 
 def format_csv(table):
