@@ -115,3 +115,35 @@ def test_a_negative_unit_factor_is_noted_in_check_and_in_run_json(tmp_path):
     assert done.returncode == 0, done.stderr
     assert any(words in n for n in json.loads((out / "run.json").read_text())["fit_notes"])
     assert fmu.is_file()
+
+
+@pytest.mark.parametrize("answer, words", [
+    (None, "no Dask handshake within 1 s (--scheduler-timeout)"),
+    (b"\xff" * 16, "the port answers, but not as a Dask scheduler")])
+def test_a_scheduler_port_that_does_not_speak_dask_is_refused_within_the_timeout(
+        tmp_path, answer, words):
+    """A port that accepts and never answers (before: the sweep waited for ever), or one
+    that answers garbage (before: Dask allocated the 3 EiB its length prefix announced)."""
+    import socket
+    import threading
+    import time
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    kept = []
+
+    def serve():
+        conn, _ = server.accept()
+        kept.append(conn)
+        if answer:
+            conn.sendall(answer)
+
+    threading.Thread(target=serve, daemon=True).start()
+    t0 = time.monotonic()
+    done = _robocosim("sweep", ROOT / "scenarios" / "sim2_task_space.toml", "--step-sizes",
+                      "1e-4", "--scheduler", f"tcp://127.0.0.1:{server.getsockname()[1]}",
+                      "--scheduler-timeout", "1", "--output-dir", tmp_path / "sweep")
+    server.close()
+    _one_line(done, words)
+    assert time.monotonic() - t0 < 30

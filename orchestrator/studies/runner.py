@@ -31,6 +31,49 @@ class Progress:
         self.stream.flush()
 
 
+#: the first message a Dask scheduler sends (its comm handshake) is a few hundred bytes;
+#: a length prefix beyond this is not a Dask scheduler talking
+MAX_HANDSHAKE_BYTES = 1 << 20
+
+
+def probe_scheduler(address: str, timeout: float) -> None:
+    """Before Dask connects: a tcp:// scheduler must accept and send its handshake within
+    `timeout` seconds, its length prefix (distributed.comm.tcp: 8 bytes, little-endian
+    total length) a sane one. Dask's own connect waits on a port that accepts but never
+    answers, and allocates whatever length a port that answers garbage announces."""
+    import socket
+    import struct
+    import time
+
+    if not address.startswith("tcp://"):
+        return
+    host, _, port = address[len("tcp://"):].rstrip("/").rpartition(":")
+    host = host.strip("[]")
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout) as sock:
+            head = b""
+            while len(head) < 8:
+                sock.settimeout(max(0.01, deadline - time.monotonic()))
+                data = sock.recv(8 - len(head))
+                if not data:
+                    raise ScenarioError(f"--scheduler {address}: the port closed the "
+                                        "connection without a Dask handshake")
+                head += data
+    except TimeoutError:
+        raise ScenarioError(f"--scheduler {address}: no Dask handshake within {timeout:g} s "
+                            "(--scheduler-timeout): the port accepts but does not answer "
+                            "as a Dask scheduler") from None
+    except OSError as err:
+        raise ScenarioError(f"--scheduler {address}: no Dask scheduler answered within "
+                            f"{timeout:g} s (--scheduler-timeout): {err.strerror or err}"
+                            ) from None
+    size = struct.unpack("<Q", head)[0]
+    if not 0 < size <= MAX_HANDSHAKE_BYTES:
+        raise ScenarioError(f"--scheduler {address}: the port answers, but not as a Dask "
+                            f"scheduler (a first message of {size} bytes announced)")
+
+
 def make_client(scheduler: str | None = None, workers: int | None = None,
                 timeout: float = 5.0):
     """A Dask client: on `scheduler` (reached, with a worker, within `timeout` seconds, or
@@ -48,6 +91,7 @@ def make_client(scheduler: str | None = None, workers: int | None = None,
         for name in ("distributed", "dask"):  # the engine's INFO chatter is not the user's
             logging.getLogger(name).setLevel(logging.WARNING)
     if scheduler:
+        probe_scheduler(scheduler, timeout)
         try:
             client = Client(scheduler, timeout=f"{timeout}s")
         except OSError as err:
