@@ -58,3 +58,32 @@ def test_and_by_check_in_the_same_words(fixed_step_system, capsys):
     out = capsys.readouterr().out
     assert code != 0
     assert f"problem: {WORDS}" in out, out
+
+
+def test_reference_refuses_a_replaced_component_that_is_not_its_model(tmp_path, capsys):
+    """--reference integrates robocosim's motor and arm; a run whose motor is another FMU
+    (here any other model: robocosim's controller FMU) would report the models' mismatch
+    as cosim_error_mm (before: 1.07 mm "co-simulation error" for a motor of other physics).
+    The vendor motor (eq. 1 in other units) is the same model and stays accepted."""
+    from conftest import SCENARIOS
+
+    text = (SCENARIOS / "sim2_task_space.toml").read_text()
+    scenario = tmp_path / "other_motor.toml"
+    other = ROOT / "fmus" / "build" / "Controller.fmu"
+    scenario.write_text(text.replace('system = "systems/motor_arm"',
+                                     f'system = "{SCENARIOS / "systems" / "motor_arm"}"')
+                        + f'\n[replace]\nmotor = "{other}"\n')
+    code = main(["run", str(scenario), "--reference", "--stop-time", "0.01", "--no-plots",
+                 "--output-dir", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "reference: component 'motor' runs Controller.fmu (modelName 'Controller'), not a " \
+           "model the monolithic reference integrates" in err, err
+
+
+def test_reference_accepts_the_vendor_motor_as_the_model_it_is(vendor_fmu):
+    from conftest import SCENARIOS
+    from robocosim.orchestrator.studies.reference import check_reference
+    from robocosim.orchestrator.system.scenario import load_scenario
+
+    check_reference(load_scenario(SCENARIOS / "sim2_vendor_motor.toml"))  # no refusal

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import math
+from pathlib import Path
 
 import numpy as np
 from robocosim.controllers import make_controller
@@ -96,12 +97,41 @@ def modelled_plant(sc: Scenario):
     system = plant_system(sc)
     if set(system.components) not in ({"arm"}, {"arm", "motor"}):
         raise ScenarioError(f"reference: {unmodelled(system)}")
+    _refuse_other_models(sc, system)
     for c in system.connections:  # the ODE joins the plant's signals as they are; unit
         if c.transformed:  # conversions change no physics, a transformation does
             raise ScenarioError(f"reference: connection {c.start} -> {c.end} is "
                                 f"transformed (x {c.factor:g} + {c.offset:g}); the "
                                 "monolithic reference has no counterpart")
     return system
+
+
+#: the models the monolithic reference integrates, by instance: robocosim's own FMUs of
+#: eq. 1 (the motor, in FMI 2.0 and 3.0, and the vendor-style C motor of the same equations
+#: in other units) and of eqs. 2, 46-49 (the arm), by their modelName
+MODELLED = {"motor": {"Motor", "Motor3", "VendorMotor"}, "arm": {"TwoLinkArm"}}
+
+
+def _refuse_other_models(sc: Scenario, system) -> None:
+    """A component run by an FMU that is not one of the models the reference integrates
+    (a [replace] by a motor of other physics): its cosim_error_mm would be the models'
+    mismatch, reported as the co-simulation's error. Refused by name."""
+    from ..core.fmu_check import check_fmu
+
+    for inst, names in MODELLED.items():
+        path = Path(sc.replace.get(inst, system.components.get(inst, "")))
+        if inst not in system.components or not path.is_file():
+            continue  # said elsewhere (the fit, the run)
+        try:
+            name = check_fmu(path).modelName
+        except Exception:  # the run refuses the FMU in its own words
+            continue
+        if name not in names:
+            raise ScenarioError(
+                f"reference: component '{inst}' runs {path.name} (modelName '{name}'), not a "
+                f"model the monolithic reference integrates ({', '.join(sorted(names))}): "
+                "cosim_error_mm would measure the models' mismatch, not the co-simulation's "
+                "error; run without --reference")
 
 
 def check_reference(sc: Scenario) -> None:
