@@ -21,7 +21,9 @@ def _rebuilt(fmu, tmp_path, extra: str):
     return out
 
 
-def test_a_rebuilt_pythonfmu_module_in_the_same_process_is_refused(fmus, tmp_path, capsys):
+def test_a_rebuilt_pythonfmu_module_in_the_same_process_is_refused(fmus, tmp_path, capsys,
+                                                                    monkeypatch):
+    monkeypatch.setenv("ROBOCOSIM_IN_PROCESS", "1")  # one process (a run is a child of its own)
     args = ["--stop-time", "0.002", "--no-plots", "--overwrite"]
     same = tmp_path / "same.fmu"
     shutil.copy(fmus["Motor"], same)  # the same code in another file: fine
@@ -38,3 +40,4 @@ def test_a_rebuilt_pythonfmu_module_in_the_same_process_is_refused(fmus, tmp_pat
     assert code == 2 and err.count("\n") == 1, err
     assert "Python module 'motor_fmu' differs from the one this process already imported" \
         in err and "new process" in err
+

@@ -145,14 +145,17 @@ def supervised(task, spec: dict, timeout: float | None):
             pass
     out = supervisor.supervise(lambda: task(spec), step_timeout=(
         supervisor.STEP_TIMEOUT if timeout is None else timeout))
+    worker = f"{os.uname().nodename}:{os.getpid()}"  # the worker's, not its child's
     if out.said is not None:
         how, value = out.said
         if how == "raise":
             raise value
+        if isinstance(value, dict) and "worker" in value:
+            value["worker"] = worker
         return value
     row = {k: spec.get(k) for k in AXES}
     row.update(run_key=spec["run_key"], inputs=spec["inputs"], status="failed",
-               error=out.reason, worker=f"{os.uname().nodename}:{os.getpid()}")
+               error=out.reason, worker=worker)
     return row
 
 
