@@ -21,7 +21,7 @@ import textwrap
 from robocosim import __version__
 
 from ..common.errors import RobocosimError
-from . import build, inspect, report, reproduce, robustness, run, sweep
+from . import build, inspect, plot, report, reproduce, robustness, run, sweep
 from .common import (
     EXIT_CODES,
     EXIT_INTERRUPTED,
@@ -72,6 +72,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     robustness.add_parser(sub, common)
     report.add_parser(sub, common)
+    plot.add_parser(sub, common)
 
     reproduce.add_parser(sub, common, command)
     refuse_repeated_options(p)

@@ -10,6 +10,7 @@ from ..common.errors import RobocosimError, ScenarioError
 from ..common.typed_text import option_float, option_int
 from .common import (
     EXIT_STOPPED,
+    EXIT_UNSTABLE,
     load_target,
     terminate_as_exit,
 )
@@ -36,10 +37,10 @@ def _forget_refused_folder(out: Path) -> None:
         pass
 
 
-def _run(args) -> int:
-    import signal
-    import threading
-
+def prepare_scenario(args):
+    """The scenario a run takes from its options (``robocosim run`` and ``robocosim.run``
+    alike): times, step, algorithm, controller period, --set, record_every applied and
+    checked, every mistake refused by name before anything is loaded or written."""
     scenario = load_target(args.scenario)
     original_step = scenario.step_size
     _check_typed_times(args, scenario)
@@ -77,6 +78,14 @@ def _run(args) -> int:
         from ..studies.reference import check_reference
 
         check_reference(scenario)
+    return scenario
+
+
+def _run(args) -> int:
+    import signal
+    import threading
+
+    scenario = prepare_scenario(args)
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, terminate_as_exit) if main_thread else None
     try:
@@ -158,7 +167,7 @@ def _check_whole_steps(scenario) -> None:
 def _run_in(args, scenario, out: Path) -> int:
     from ..core.observers import ProgressBar, TimeSeriesRecorder
     from ..outputs.run_files import RunFilesWriter
-    from ..outputs.summary import print_summary
+    from ..outputs.summary import print_header, print_summary
     from ..run.execution import run_scenario
 
     npz = args.format == "npz"  # results.npz from memory at the end: nothing streamed
@@ -171,6 +180,7 @@ def _run_in(args, scenario, out: Path) -> int:
         observers.insert(0, _earlier_run_remover(out))
     if args.progress or (args.progress is None and sys.stderr.isatty()):
         observers.append(ProgressBar())
+    print_header(scenario)  # what runs, before it runs
     try:
         result = run_scenario(scenario, observers, logging_on=not args.no_fmu_logging,
                               stepper=args.stepper)
@@ -196,6 +206,7 @@ def _run_in(args, scenario, out: Path) -> int:
     metrics = dict(writer.metrics)  # as written to metrics.json
     if args.reference:
         metrics = _add_reference(scenario, result, out, metrics, writer)
+    metrics = _add_verdict(scenario, result, out, metrics, margin=not args.no_margin)
     print_summary(result, metrics, writer.files)
     if not result.completed:
         kept = (f"metrics.json covers the run up to t = {result.stop_time_reached:.6g} s"
@@ -203,7 +214,35 @@ def _run_in(args, scenario, out: Path) -> int:
                 f"results up to t = {result.stop_time_reached:.6g} s kept in {out}")
         print(f"robocosim: run stopped: {result.stop_reason}; {kept}", file=sys.stderr)
         return 128 + result.interrupted if result.interrupted else EXIT_STOPPED
+    if args.fail_unstable and metrics.get("stable") is not True:
+        print(f"robocosim: --fail-unstable: {metrics.get('stability_reason')}",
+              file=sys.stderr)
+        return EXIT_UNSTABLE
     return 0
+
+
+def _add_verdict(scenario, result, out, metrics, margin=True):
+    """The run's one stability verdict (outputs/verdict.py): its margin at the sweep's
+    default settings where the run completed and is long enough (the run again, branched
+    window by window on the Python stepper), then the thresholds and the margin judged;
+    written into metrics.json."""
+    from ..common.jsonio import write_json
+    from ..outputs.verdict import judge
+
+    if not margin:
+        metrics.update(stability_margin=None, margin_at=None,
+                       margin_error="no margin: --no-margin")
+    elif result.completed:
+        from ..studies.sweep import margin_of_run
+
+        if sys.stderr.isatty():
+            print("measuring the stability margin (--no-margin skips it) ...",
+                  file=sys.stderr, flush=True)
+        metrics.update(margin_of_run(scenario))
+    verdict = judge(metrics)
+    metrics.update(verdict.as_dict())
+    write_json(out / "metrics.json", metrics)
+    return metrics
 
 
 def _add_reference(scenario, result, out, metrics, writer):
@@ -278,6 +317,11 @@ def add_parser(sub, common, command) -> None:
     r.add_argument("--step-timeout", type=option_float, default=None, metavar="SECONDS",
                    help="end the run if it makes no progress (an FMU call that does not "
                         "return) for this long (default 120; 0: never); see docs/failures.md")
+    r.add_argument("--no-margin", action="store_true",
+                   help="skip the stability margin (the run again, kicked window by window); "
+                        "the verdict is then the thresholds' alone")
+    r.add_argument("--fail-unstable", action="store_true",
+                   help="exit 3 when the run completes but is not judged stable")
     r.add_argument("--no-fmu-logging", action="store_true",
                    help="instantiate the FMUs with logging off (their errors may go unsaid)")
     r.set_defaults(func=_run)

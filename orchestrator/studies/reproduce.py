@@ -17,8 +17,8 @@ from ..outputs.plots import (
     plot_currents,
     plot_joint_error,
     plot_path,
-    plot_signals,
     plot_task_error,
+    plot_voltages,
 )
 from ..outputs.run_files import RunFilesWriter, write_csv
 from ..run.execution import run_scenario
@@ -82,7 +82,7 @@ def _figure(n, kind, r, path, caption):
     if kind == "joint_error":
         return plot_joint_error(r, path, title)
     if kind == "voltages":
-        return plot_signals(r, path, ("u1", "u2"), "voltage [V]", "Control efforts", title)
+        return plot_voltages(r, path, title)
     return plot_currents(r, path, title)
 
 
