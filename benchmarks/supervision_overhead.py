@@ -2,7 +2,8 @@
 
     .venv/bin/python benchmarks/supervision_overhead.py [--repeat 5] [--stop-time 2]
 
-`robocosim run scenarios/sim2_task_space.toml --no-plots` as a user runs it, in a
+`robocosim run scenarios/sim2_task_space.toml --no-plots --no-margin` (the stability
+margin, the run again window by window, is not what is measured here) in a
 subprocess each time, alternately supervised (the default: the stepping in a forked
 child, rows sent to the supervisor in blocks over a socket, the heartbeat, the shared
 call record) and in one process (ROBOCOSIM_IN_PROCESS=1, the code before issue 19).
@@ -29,7 +30,7 @@ SIM2 = ROOT / "scenarios" / "sim2_task_space.toml"
 
 def run_once(out: Path, supervised: bool, stop_time: float) -> tuple[float, float]:
     env = {**os.environ, "ROBOCOSIM_IN_PROCESS": "0" if supervised else "1"}
-    cmd = [sys.executable, "-m", "robocosim", "run", str(SIM2), "--no-plots",
+    cmd = [sys.executable, "-m", "robocosim", "run", str(SIM2), "--no-plots", "--no-margin",
            "--output-dir", str(out), "--overwrite", "--stop-time", str(stop_time)]
     t0 = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)

@@ -473,7 +473,14 @@ def supervise(work, step_timeout: float = STEP_TIMEOUT, grace: float | None = No
     parent_end, child_end = socket.socketpair()
     sys.stdout.flush()
     sys.stderr.flush()
+    import gc
+
+    # the objects made so far out of the collector's reach in the child: its collections
+    # would write to every one of them and so copy every page they are on (copy-on-write)
+    gc.freeze()
     pid = os.fork()
+    if pid:
+        gc.unfreeze()
     if pid == 0:
         parent_end.close()
         _child(work, child_end, shared, block, traceback_file)
