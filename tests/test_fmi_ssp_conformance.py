@@ -35,7 +35,8 @@ def std(tmp_path_factory) -> dict[str, Path]:
         raise
 
 
-def run(system: Path, stepper="python", algorithm=None, outputs=(), power_bonds=()):
+def run(system: Path, stepper="python", algorithm=None, outputs=(), power_bonds=(),
+        implicit=None):
     from robocosim.orchestrator.run.execution import run_scenario
     from robocosim.orchestrator.system.scenario import scenario_from_system
 
@@ -43,6 +44,8 @@ def run(system: Path, stepper="python", algorithm=None, outputs=(), power_bonds=
     sc.outputs, sc.power_bonds = list(outputs), [list(b) for b in power_bonds]
     if algorithm:
         sc.algorithm = algorithm
+    if implicit:
+        sc.implicit = dict(implicit)
     return run_scenario(sc, stepper=stepper)
 
 
@@ -156,7 +159,9 @@ def test_every_algorithm_starts_a_loop_from_its_fixed_point_and_keeps_it(std, tm
     system = std_fmus.write_ssd(tmp_path / "loop", comps, links, stop=0.3,
                                 values={"A.k": 0.5, "A.c": 1.0, "B.k": 0.5})
     bonds = [("A.r_out", "B.r_out")] if algorithm == "ecco" else ()  # ecco steers by one
-    result = run(system, algorithm=algorithm, power_bonds=bonds)
+    # the mean hold is refused on an algebraic loop (its fixed point is not the loop's)
+    hold = {"implicit_hold": "end"} if algorithm == "implicit" else None
+    result = run(system, algorithm=algorithm, power_bonds=bonds, implicit=hold)
     assert result.completed, result.stop_reason
     np.testing.assert_allclose(result.results["A.r_out"], 4 / 3, rtol=1e-11)
     np.testing.assert_allclose(result.results["B.r_out"], 2 / 3, rtol=1e-11)

@@ -248,6 +248,8 @@ class ImplicitAlgorithm:
                 scale[j] = abs(v)
         repeat = self.max_iterations > 1
         states = [self._get_state(p, t) for p in self.ports] if repeat else None
+        if not self.steps and states is not None and self.hold == "mean":
+            self._refuse_mean_hold_on_feedthrough(t, h, start, states)
         previous, self.previous = self.previous, start
         guess = start if previous is None or self.first_guess == "start" else \
             [2.0 * a - b for a, b in zip(start, previous)]  # linear, through u_k-1 and u_k
@@ -302,6 +304,88 @@ class ImplicitAlgorithm:
                     f"gave other outputs ({', '.join(changed)}): the FMU does not restore its "
                     "whole state, which algorithm 'implicit' needs; use jacobi or gauss-seidel",
                     p.name)
+
+    def _refuse_mean_hold_on_feedthrough(self, t, h, start, states):
+        """The mean hold's fixed point g = F((u_k + g) / 2) is the loop's solution only where
+        the loop passes through a state: a direct feedthrough (y = D u) at t_k+1 gives
+        D (u_k + g) / 2, not D g, and a loop of feedthroughs only (an algebraic loop) would
+        "converge" to a wrong point whatever the step (two gains 0.5 and 1: to 0.07 instead
+        of 0). Found at the first step: each port's coupled inputs kicked by d, its outputs
+        after steps of h and h / 2 from the saved state. A state's response grows with the
+        step (about halves at h / 2), a feedthrough's does not (the same at h / 2): a ratio
+        above 3/4 is a feedthrough. A cycle of connections whose every source output is a
+        feedthrough is an algebraic loop, and the mean hold is refused naming it; a
+        feedthrough in a chain, or in a loop through a state, is held as any signal.
+        FMI 2.0 leaves the dependencies optional (absent: on every input), so the FMU is
+        asked, not its model description. An FMU that cannot take the half step is not
+        asked."""
+        direct = set()  # (port name, output index) that respond at once to the inputs
+        for (p, idx), state in zip(((p, idx) for stage in self.stages for p, idx in stage),
+                                   states):
+            if not idx or not p.slave.capabilities.canHandleVariableCommunicationStepSize:
+                continue
+            change = {}
+            for dt in (h, 0.5 * h):
+                outputs = []
+                for kick in (0.0, 1.0):
+                    self._set_state(p, state, t)
+                    for j in idx:
+                        dst, di = self.transfers[j][:2]
+                        dst[di] = start[j] + kick * 1e-6 * max(1.0, abs(start[j]))
+                    if p.set(p.component, p.in_vrs, p.n_in, p.in_buf) > 1 \
+                            or p.do_step(p.component, t, dt, 1) > 1:
+                        return  # said by the iteration itself, with the FMU's words
+                    read_outputs(p, t + dt)
+                    outputs.append(list(p.out_buf))
+                change[dt] = [b - a for a, b in zip(*outputs)]
+            self._set_state(p, state, t)
+            direct.update((p.name, i) for i, (full, half)
+                          in enumerate(zip(change[h], change[0.5 * h]))
+                          if full != 0.0 and abs(half) > 0.75 * abs(full))
+        loop = self._algebraic_loop(direct)
+        if loop:
+            names = " -> ".join(loop)
+            raise StepFailure(
+                f"implicit_hold = \"mean\": the connections {names} form an algebraic loop "
+                "(each of these outputs depends on its component's coupled inputs at the same "
+                "instant: its response to them does not shrink with the step), and the mean "
+                "hold's fixed point is not the loop's solution; set implicit_hold = \"end\"",
+                loop[0].split(".")[0])
+
+    def _algebraic_loop(self, direct) -> list[str]:
+        """A cycle of connections through feedthrough outputs only, as the outputs'
+        names in order (its first repeated at the end), or [] when there is none."""
+        by_out = {id(p.out_buf): p for p in self.ports}
+        by_in = {id(p.in_buf): p for p in self.ports}
+        edges = {}  # port -> [(next port, "port.output")]
+        for dst, _di, src, si, _f, _o in self.transfers:
+            a, b = by_out.get(id(src)), by_in.get(id(dst))
+            if a is not None and b is not None and (a.name, si) in direct:
+                edges.setdefault(a.name, []).append((b.name, f"{a.name}.{a.out_names[si]}"))
+        done, path, on_path = set(), [], {}
+
+        def visit(name):  # depth first; a port met again on the path closes a cycle
+            on_path[name] = len(path)
+            for nxt, label in edges.get(name, ()):
+                if nxt in on_path:
+                    cycle = path[on_path[nxt]:] + [label]
+                    return cycle + [cycle[0]]
+                if nxt not in done:
+                    path.append(label)
+                    found = visit(nxt)
+                    if found:
+                        return found
+                    path.pop()
+            del on_path[name]
+            done.add(name)
+            return []
+
+        for name in list(edges):
+            if name not in done:
+                found = visit(name)
+                if found:
+                    return found
+        return []
 
     @staticmethod
     def _get_state(p, t):

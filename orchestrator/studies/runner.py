@@ -40,6 +40,49 @@ class Progress:
         self.stream.flush()
 
 
+#: the first message a Dask scheduler sends (its comm handshake) is a few hundred bytes;
+#: a length prefix beyond this is not a Dask scheduler talking
+MAX_HANDSHAKE_BYTES = 1 << 20
+
+
+def probe_scheduler(address: str, timeout: float) -> None:
+    """Before Dask connects: a tcp:// scheduler must accept and send its handshake within
+    `timeout` seconds, its length prefix (distributed.comm.tcp: 8 bytes, little-endian
+    total length) a sane one. Dask's own connect waits on a port that accepts but never
+    answers, and allocates whatever length a port that answers garbage announces."""
+    import socket
+    import struct
+    import time
+
+    if not address.startswith("tcp://"):
+        return
+    host, _, port = address[len("tcp://"):].rstrip("/").rpartition(":")
+    host = host.strip("[]")
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout) as sock:
+            head = b""
+            while len(head) < 8:
+                sock.settimeout(max(0.01, deadline - time.monotonic()))
+                data = sock.recv(8 - len(head))
+                if not data:
+                    raise ScenarioError(f"--scheduler {address}: the port closed the "
+                                        "connection without a Dask handshake")
+                head += data
+    except TimeoutError:
+        raise ScenarioError(f"--scheduler {address}: no Dask handshake within {timeout:g} s "
+                            "(--scheduler-timeout): the port accepts but does not answer "
+                            "as a Dask scheduler") from None
+    except OSError as err:
+        raise ScenarioError(f"--scheduler {address}: no Dask scheduler answered within "
+                            f"{timeout:g} s (--scheduler-timeout): {err.strerror or err}"
+                            ) from None
+    size = struct.unpack("<Q", head)[0]
+    if not 0 < size <= MAX_HANDSHAKE_BYTES:
+        raise ScenarioError(f"--scheduler {address}: the port answers, but not as a Dask "
+                            f"scheduler (a first message of {size} bytes announced)")
+
+
 def make_client(scheduler: str | None = None, workers: int | None = None,
                 timeout: float = 5.0):
     """A Dask client: on `scheduler` (reached, with a worker, within `timeout` seconds, or
@@ -57,6 +100,7 @@ def make_client(scheduler: str | None = None, workers: int | None = None,
         for name in ("distributed", "dask"):  # the engine's INFO chatter is not the user's
             logging.getLogger(name).setLevel(logging.WARNING)
     if scheduler:
+        probe_scheduler(scheduler, timeout)
         try:
             client = Client(scheduler, timeout=f"{timeout}s")
         except OSError as err:
@@ -88,15 +132,52 @@ def make_client(scheduler: str | None = None, workers: int | None = None,
     return client, cluster
 
 
+#: seconds without progress after which a study's run is stopped (--step-timeout of sweep
+#: and robustness sets it; None: supervisor.STEP_TIMEOUT; 0: never)
+step_timeout: float | None = None
+
+
+def supervised(task, spec: dict, timeout: float | None):
+    """`task(spec)` in a child process of the worker (supervisor.py): an FMU that crashes,
+    exits or hangs (no progress for `timeout` s) costs the row, not the worker (Dask would
+    retry the task on others, each dying in turn). ``task.prepare(spec)``, when the task
+    has it, runs first in the worker, so its caches (worker_cache) serve every child."""
+    from ..run import supervisor
+
+    if not supervisor.available():
+        return task(spec)
+    prepare = getattr(task, "prepare", None)
+    if prepare is not None:
+        try:
+            prepare(spec)
+        except Exception:  # said by the run itself, in its row
+            pass
+    out = supervisor.supervise(lambda: task(spec), step_timeout=(
+        supervisor.STEP_TIMEOUT if timeout is None else timeout))
+    worker = f"{os.uname().nodename}:{os.getpid()}"  # the worker's, not its child's
+    if out.said is not None:
+        how, value = out.said
+        if how == "raise":
+            raise value
+        if isinstance(value, dict) and "worker" in value:
+            value["worker"] = worker
+        return value
+    row = {k: spec.get(k) for k in AXES}
+    row.update(run_key=spec["run_key"], inputs=spec["inputs"], status="failed",
+               error=out.reason, worker=worker)
+    return row
+
+
 def execute(client, task, specs, table, progress: Progress | None = None, judge=None):
-    """Submit `task(spec)` for every spec whose run_key is not yet in `table`; add each
-    row as it arrives (with a judge, a Thresholds: the verdict's ``stable`` and
-    ``stability_reason``). A task the
-    engine gave up on (its workers kept dying) is a row with the engine's error."""
+    """Submit `task(spec)` for every spec whose run_key is not yet in `table`, each in a
+    supervised child of its worker (:func:`supervised`); add each row as it arrives (with
+    a judge, a Thresholds: the verdict's ``stable`` and ``stability_reason``). A task the
+    engine gave up on is a row with the engine's error."""
     from dask.distributed import as_completed
 
     todo = list({s["run_key"]: s for s in specs if s["run_key"] not in table.rows}.values())
-    futures = {client.submit(task, s, key=f"run-{s['run_key']}", pure=False): s
+    futures = {client.submit(supervised, task, s, step_timeout, key=f"run-{s['run_key']}",
+                             pure=False): s
                for s in todo}
     for future in as_completed(futures):
         spec = futures[future]

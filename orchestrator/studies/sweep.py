@@ -184,6 +184,18 @@ def run_one(spec: dict) -> dict:
     return row
 
 
+def _warm_cache(spec: dict) -> None:
+    """The scenario and its fit into this worker's cache before the run's child forks
+    (runner.supervised): every child of the worker inherits them."""
+    from . import worker_cache
+
+    sc = scenario_of(spec)
+    worker_cache.fitted(sc, spec["inputs"])
+
+
+run_one.prepare = _warm_cache
+
+
 def _margin_of(sc, settings: dict | None, monolithic: bool) -> dict:
     """The MARGIN columns of a run: the margin and where, or why there is none."""
     from ..common.errors import FmuError, SimulationError

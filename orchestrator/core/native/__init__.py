@@ -43,7 +43,8 @@ class Recorder(ctypes.Structure):
 
 
 class _Failure(ctypes.Structure):
-    _fields_ = [("port", ctypes.c_long), ("call", ctypes.c_int), ("status", ctypes.c_int)]
+    _fields_ = [("port", ctypes.c_long), ("call", ctypes.c_int), ("status", ctypes.c_int),
+                ("t", ctypes.c_double)]
 
 
 class _Call(ctypes.Structure):
@@ -157,7 +158,10 @@ class NativeStepper:
         self.ports = ports
         self.transfers = (_Transfer * max(1, len(transfers)))(*transfers)
         self.n_transfers = len(transfers)
-        self.failure = _Failure()
+        from ...common.call_marker import native_failure
+
+        # in a supervised child, in memory the supervisor reads (call_marker.py)
+        self.failure = native_failure(_Failure, [p.name for p in self.ports_py])
         self.recorder = None
         self.call = _Call(algorithm=self.algorithm, ports=ctypes.addressof(ports),
                           np=len(names), tr=ctypes.addressof(self.transfers),
@@ -191,9 +195,11 @@ class NativeStepper:
 
             bad = [n for n, v in zip(p.out_names, p.out_buf) if not math.isfinite(v)]
             return f"{p.name}: non-finite output {', '.join(bad)} at t = {t:.10g} s", p.name
+        from ..algorithm import variables_of
+
         p.slave.note_status(self.failure.status)
-        return (f"{p.slave.describe_failure(call, self.failure.status)} at t = {t:.10g} s",
-                p.name)
+        return (f"{p.slave.describe_failure(call + variables_of(p, call), self.failure.status)}"
+                f" at t = {t:.10g} s", p.name)
 
 
 def format_csv(table):
