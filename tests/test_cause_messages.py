@@ -101,3 +101,26 @@ def test_an_instance_name_with_a_dot_is_refused_when_the_system_is_read(tmp_path
     done = _run(tmp_path)
     assert done.returncode == 2, done.stderr
     assert "component name 'bad.one' has a dot" in done.stderr, done.stderr
+
+
+def test_an_fmi_3_version_on_a_2_0_description_says_which_elements_it_found(fmus, tmp_path):
+    """fmiVersion="3.0" over FMI 2.0 ScalarVariable elements: named, not a bare
+    KeyError from the parser; the FMU as built (2.0 on 2.0) is read."""
+    source, edited = fmus["Motor"], tmp_path / "Motor3.fmu"
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(edited, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == "modelDescription.xml":
+                assert b'fmiVersion="2.0"' in data
+                data = data.replace(b'fmiVersion="2.0"', b'fmiVersion="3.0"')
+            zout.writestr(item, data)
+    done = subprocess.run([sys.executable, "-m", "robocosim", "info", str(edited)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines()[-1] == (
+        f"robocosim: error: {edited}: modelDescription.xml declares fmiVersion=\"3.0\" but "
+        "its variables are FMI 2.0 elements (<ScalarVariable>): the fmiVersion or the "
+        "variables are wrong")
+    ok = subprocess.run([sys.executable, "-m", "robocosim", "info", str(source)],
+                        capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0, ok.stderr

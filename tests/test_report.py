@@ -191,3 +191,16 @@ def test_a_sweep_writes_its_report_with_its_figures(fmus, tmp_path, capsys):
     assert "stop time</th><td class='text'>0.06" in page
     assert sorted(_embedded_images(page)) == sorted(p.read_bytes() for p in out.glob("*.png"))
     assert "max_stable_step.csv" in page and "runs.csv" in page
+
+
+@pytest.mark.parametrize("content", [{}, {"notes.txt": "not a result"}])
+def test_a_folder_without_results_gets_no_report(tmp_path, capsys, content):
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    for name, text in content.items():
+        (folder / name).write_text(text)
+    assert main(["report", str(folder)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith(f"robocosim: error: {folder}: ")
+    assert "an empty folder" in err if not content else "holds no results" in err
+    assert not (folder / "report.html").exists()

@@ -127,6 +127,37 @@ def test_an_fmu_that_dies_in_do_step_is_named_and_every_row_before_is_kept(
     assert metrics["stop_time_reached_s"] == pytest.approx(rows["time"][-1])
 
 
+def test_with_format_npz_the_rows_before_a_crash_are_kept_in_results_npz(
+        misbehaving_system, tmp_path):
+    """results.npz is written whole at the end; its rows are streamed beside it all the
+    same, so a segfault keeps them: results.npz holds t = 0 .. 0.1 s, y = t."""
+    out = tmp_path / "run"
+    done = _run(misbehaving_system, out, 1, "--format", "npz")
+    assert done.returncode == 1, done.stderr
+    assert "crashed (SIGSEGV)" in done.stderr.strip().splitlines()[-1]
+    with np.load(out / "results.npz") as got:
+        t, y = got["time"], got["y"]
+    np.testing.assert_allclose(y, t, atol=1e-12)
+    np.testing.assert_allclose(np.diff(t), 1e-3, rtol=1e-9)
+    assert t[-1] == pytest.approx(0.1, abs=1e-12)
+    assert sorted(p.name for p in out.iterdir()) == [  # the streamed rows file is gone
+        "crash_traceback.txt", "metrics.json", "results.npz", "run.json"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["completed"] is False
+    assert metrics["stop_time_reached_s"] == pytest.approx(0.1)
+
+
+def test_with_format_npz_a_complete_run_leaves_results_npz_alone(misbehaving_system,
+                                                                  tmp_path):
+    out = tmp_path / "run"
+    done = _run(misbehaving_system, out, 0, "--format", "npz")
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.npz",
+                                                     "run.json"]
+    with np.load(out / "results.npz") as got:
+        assert got["time"][-1] == pytest.approx(0.2)
+
+
 @pytest.mark.parametrize("mode", [4, 5])
 def test_an_fmu_that_hangs_in_do_step_is_stopped_after_the_step_timeout(
         misbehaving_system, tmp_path, mode):
@@ -231,3 +262,10 @@ algorithm = "jacobi"
     assert rows[4]["status"] == "failed"
     assert "made no progress for 2 s (--step-timeout)" in rows[4]["error"], rows[4]
     assert "KilledWorker" not in done.stderr
+
+
+def test_overwrite_removes_a_killed_npz_runs_streamed_rows_too():
+    from robocosim.orchestrator.outputs.run_files import NPZ_ROWS
+    from robocosim.orchestrator.outputs.run_folder import RUN_FILES
+
+    assert NPZ_ROWS in RUN_FILES and "crash_traceback.txt" in RUN_FILES

@@ -169,13 +169,15 @@ def _check_whole_steps(scenario) -> None:
 
 def _run_in(args, scenario, out: Path) -> int:
     from ..core.observers import ProgressBar, TimeSeriesRecorder
-    from ..outputs.run_files import RunFilesWriter
+    from ..outputs.run_files import NPZ_ROWS, RunFilesWriter
     from ..outputs.summary import print_header, print_summary
     from ..run.execution import run_scenario
 
-    npz = args.format == "npz"  # results.npz from memory at the end: nothing streamed
+    # results.npz is written from memory at the end; its rows are streamed all the same
+    # (NPZ_ROWS), so that a run killed by its FMU keeps them
+    npz = args.format == "npz"
     recorder = TimeSeriesRecorder(scenario.record_every,
-                                  stream_to=None if npz else out / "results.csv",
+                                  stream_to=out / (NPZ_ROWS if npz else "results.csv"),
                                   keep=True if (args.reference or npz) else None)
     writer = RunFilesWriter(out, plots=not args.no_plots, result_format=args.format)
     observers = [recorder, writer]
@@ -197,6 +199,8 @@ def _run_in(args, scenario, out: Path) -> int:
                                "metrics were not recorded; results.csv holds the rows "
                                "written until then"})
         raise
+    if npz and (out / "results.npz").is_file():  # the rows are in results.npz now
+        (out / NPZ_ROWS).unlink(missing_ok=True)
     if writer.failure is not None:  # a full disk: the run's files could not be written
         if writer.metrics is not None:  # the numbers all the same, on the screen
             print_summary(result, writer.metrics, writer.files)

@@ -80,7 +80,35 @@ def _declared_version(path: Path) -> str:
         raise FmuError(f"{path}: not a valid FMU (zip) file: {err}") from None
     except ET.ParseError as err:
         raise FmuError(f"{path}: modelDescription.xml is not well-formed XML: {err}") from None
-    return root.get("fmiVersion", "?")
+    version = root.get("fmiVersion", "?")
+    _check_version_matches_elements(path, version, root)
+    return version
+
+
+#: the variable elements of each FMI major version (FMI 2.0: ScalarVariable; FMI 3.0: one
+#: element a type)
+_VARIABLE_ELEMENTS = {"2": {"ScalarVariable"},
+                      "3": {"Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32",
+                            "UInt32", "Int64", "UInt64", "Boolean", "String", "Binary",
+                            "Enumeration", "Clock"}}
+
+
+def _check_version_matches_elements(path: Path, version: str, root) -> None:
+    """A model description whose fmiVersion says one version and whose variables are
+    written in the other's elements is refused saying so (fmpy would fail on the first
+    element with a bare KeyError)."""
+    variables = root.find("ModelVariables")
+    major = version.split(".")[0]
+    if variables is None or major not in _VARIABLE_ELEMENTS:
+        return
+    for other, tags in _VARIABLE_ELEMENTS.items():
+        found = next((v.tag for v in variables if v.tag in tags), None)
+        if other != major and found is not None \
+                and not any(v.tag in _VARIABLE_ELEMENTS[major] for v in variables):
+            raise FmuError(
+                f"{path}: modelDescription.xml declares fmiVersion=\"{version}\" but its "
+                f"variables are FMI {other}.0 elements (<{found}>): the fmiVersion or the "
+                "variables are wrong")
 
 
 def _line(text: str, index: int) -> int:

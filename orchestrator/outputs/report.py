@@ -89,6 +89,12 @@ def write_report(folder: Path, scenario: Path | None = None) -> Path:
         raise RobocosimError(f"{folder}: {what} (robocosim report takes an output folder "
                              "of run, sweep, robustness or reproduce)")
     kind = kind_of(folder)
+    results = ("results.csv", "results.npz", "metrics.json", "runs.csv")
+    if kind == "output folder" and not any((folder / n).is_file() for n in results):
+        raise RobocosimError(f"{folder}: holds no results of robocosim (none of "
+                             f"{', '.join(marker for marker, _kind in KINDS)}, "
+                             f"{', '.join(results)}); robocosim report takes an output "
+                             "folder of run, sweep, robustness or reproduce")
     ran = what_ran(folder, kind)
     name = ran.get("scenario name") or folder.resolve().name
     parts = [f"<h1>{esc(kind)}: {esc(name)}</h1>",

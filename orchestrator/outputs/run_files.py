@@ -25,6 +25,10 @@ log = logging.getLogger("robocosim")
 #: the result file formats: results.csv (the default) or results.npz (NumPy, one array per
 #: column, by name: much faster to write and read for a long run)
 RESULT_FORMATS = ("csv", "npz")
+#: with results.npz (written whole at the end) the rows are streamed here as they are
+#: recorded, so a run whose FMU kills it keeps them: turned into results.npz by the
+#: supervisor (run/supervisor.py), removed once the run has written results.npz itself
+NPZ_ROWS = ".results.npz.rows.csv"
 CSV_WRITE_ROWS = 65536  # rows formatted at a time: the text of a block stays small
 
 
@@ -39,6 +43,20 @@ def write_csv(path: Path, results: np.ndarray) -> None:
         for start in range(0, len(results), CSV_WRITE_ROWS):
             block = results[start:start + CSV_WRITE_ROWS]
             f.write(format_rows(np.column_stack([block[n] for n in names])))
+
+
+def read_rows_csv(path: Path) -> np.ndarray:
+    """A results CSV as written by the run (quoted names; Booleans as True/False) as the
+    structured float64 array a run keeps in memory."""
+    with open(path) as f:
+        names = [n.strip().strip('"') for n in f.readline().strip().split(",")]
+    words = {"True": 1.0, "False": 0.0}
+    table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=np.float64,
+                       converters=lambda text: words.get(text, None) or float(text))
+    rows = np.zeros(len(table), dtype=[(n, np.float64) for n in names])
+    for j, n in enumerate(names):
+        rows[n] = table[:, j]
+    return rows
 
 
 def write_npz(path: Path, results: np.ndarray) -> None:

@@ -27,7 +27,8 @@ RUN_MARKERS = ("results.csv", "metrics.json", "results.npz")
 #: the files a run writes (plots.py's names), removed by --overwrite
 RUN_FILES = (*RUN_MARKERS, "run.json", "reference.csv", "task_space_path.png",
              "task_error.png", "joint_error.png", "voltages.png", "currents.png",
-             "torques.png", "report.html")
+             "torques.png", "report.html", "crash_traceback.txt",
+             ".results.npz.rows.csv")  # run_files.NPZ_ROWS: a killed npz run's rows
 #: the files that say which kind of result a folder holds (runs.csv: by its header)
 KIND_MARKERS = (("run", RUN_MARKERS), ("sweep", ("max_stable_step.json",)),
                 ("robustness study", ("study.json",)),

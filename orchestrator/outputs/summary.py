@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 UNITS = (("max_task_error_mm", "max task error", "mm"),
          ("rms_task_error_mm", "rms task error", "mm"),
          ("final_task_error_mm", "final task error", "mm"),
@@ -61,5 +63,12 @@ def print_summary(result, metrics: dict, files=(), stream=None, header=False) ->
         at = metrics.get("margin_at")
         where = f" (least stable window at t = {at:g} s)" if at is not None else ""
         print(f"  {'stability margin':<32s} {margin:12.4g} 1/s{where}", file=out)
-    if files:
-        print(f"files      {files[0].parent}/: " + ", ".join(f.name for f in files), file=out)
+    if files:  # as they are now: a file deleted during the run is said missing, not listed
+        here = [f for f in files if Path(f).exists()]
+        gone = [f for f in files if not Path(f).exists()]
+        if here:
+            print(f"files      {Path(here[0]).parent}/: " + ", ".join(Path(f).name
+                                                               for f in here), file=out)
+        if gone:
+            print(f"missing    {', '.join(str(f) for f in gone)} (written, then removed "
+                  "during the run)", file=out)

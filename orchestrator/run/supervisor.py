@@ -522,7 +522,7 @@ def keep_failed_run(scenario, out_dir: Path, outcome: Outcome) -> tuple[list, fl
     (files written, the time of the last row kept)."""
     import json
 
-    from ..outputs.run_files import write_run_files
+    from ..outputs.run_files import NPZ_ROWS, read_rows_csv, write_run_files
     from .execution import RunResult
 
     out_dir = Path(out_dir)
@@ -533,12 +533,17 @@ def keep_failed_run(scenario, out_dir: Path, outcome: Outcome) -> tuple[list, fl
     t_last = _last_time(outcome.csv)
     h, t0 = scenario.step_size, scenario.start_time
     kept = t_last is not None
+    npz = outcome.csv is not None and outcome.csv.name == NPZ_ROWS  # --format npz
+    rows = read_rows_csv(outcome.csv) if npz and kept else None
     result = RunResult(
-        scenario=scenario, results=None if kept else _no_rows(), completed=False,
-        stop_reason=outcome.reason, stop_time_reached=t_last if kept else t0,
+        scenario=scenario, results=rows if rows is not None else None if kept else _no_rows(),
+        completed=False, stop_reason=outcome.reason, stop_time_reached=t_last if kept else t0,
         steps=int(round((t_last - t0) / h)) if kept and h else 0, wall_time=outcome.wall,
-        results_file=outcome.csv if kept else None)
-    files, _ = write_run_files(result, out_dir, plots=False, metadata=metadata)
+        results_file=outcome.csv if kept and not npz else None)
+    files, _ = write_run_files(result, out_dir, plots=False, metadata=metadata,
+                               result_format="npz" if npz else "csv")
+    if npz and outcome.csv.is_file() and (out_dir / "results.npz").is_file():
+        outcome.csv.unlink()  # its rows are in results.npz
     if outcome.traceback.strip():
         trace = out_dir / "crash_traceback.txt"
         trace.write_text(outcome.traceback)
