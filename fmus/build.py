@@ -455,12 +455,37 @@ def _describe_source_error(err: Exception, staged: dict, script: Path) -> str:
     return f"{where}: {type(err).__name__}: {message}"
 
 
-def _run_pythonfmu(script: Path, bundle: Path, dest: Path, fmi3: bool = False) -> Path:
-    if fmi3:
-        from pythonfmu3.builder import FmuBuilder
-    else:
-        from pythonfmu.builder import FmuBuilder
+def _installed_builder(package: str):
+    """The FmuBuilder of the installed `package` (pythonfmu or pythonfmu3). A pythonfmu FMU
+    run in this process (a Python API session, a test) imports the copy of pythonfmu it
+    carries in its resources, and that copy has no binaries to put into a new FMU: built
+    with it, the FMU would have none. So a copy that is not the installed one is dropped
+    from sys.modules (the FMUs that imported it keep their references) and the installed
+    one is imported."""
+    import importlib
+    from importlib import metadata
 
+    home = Path(metadata.distribution(package).locate_file(package)).resolve()
+    loaded = sys.modules.get(package)
+    if loaded is not None and Path(loaded.__file__).resolve().parent != home:
+        for name in [m for m in sys.modules if m == package or m.startswith(package + ".")]:
+            del sys.modules[name]
+    saved_path = list(sys.path)
+    sys.path.insert(0, str(home.parent))
+    try:
+        return importlib.import_module(f"{package}.builder").FmuBuilder
+    finally:
+        sys.path[:] = saved_path
+
+
+def _run_pythonfmu(script: Path, bundle: Path, dest: Path, fmi3: bool = False) -> Path:
+    FmuBuilder = _installed_builder("pythonfmu3" if fmi3 else "pythonfmu")  # noqa: N806
+
+    def forget_slave():  # an FMU of the same source run here has its modules loaded
+        for mod in [m for m in sys.modules if m == script.stem or m.startswith(bundle.name)]:
+            del sys.modules[mod]
+
+    forget_slave()  # so the builder imports the staged source, on the installed pythonfmu
     saved_path = list(sys.path)
     try:
         options = ({} if fmi3 else {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True})
@@ -468,8 +493,7 @@ def _run_pythonfmu(script: Path, bundle: Path, dest: Path, fmi3: bool = False) -
     finally:
         # the builder imports the slave from the stage; forget it, it is deleted next
         sys.path[:] = saved_path
-        for mod in [m for m in sys.modules if m == script.stem or m.startswith(bundle.name)]:
-            del sys.modules[mod]
+        forget_slave()
 
 
 def _finish(raw_fmu: Path, target: Path, digest: str, complete: bool = True) -> None:

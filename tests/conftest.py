@@ -120,11 +120,9 @@ def slave_factory():
 @pytest.fixture(scope="session")
 def faulty_fmu(tmp_path_factory) -> Path:
     """tests/fmu_sources/Faulty.py built with pythonfmu (no model description fix-up)."""
-    from pythonfmu.builder import FmuBuilder
-
     out = tmp_path_factory.mktemp("faulty")
-    return Path(FmuBuilder.build_FMU(ROOT / "tests" / "fmu_sources" / "Faulty.py", dest=out,
-                                     canGetAndSetFMUstate=True))
+    return build_pythonfmu(ROOT / "tests" / "fmu_sources" / "Faulty.py", out,
+                           handle_state=True)
 
 
 def write_ssd(path: Path, components: dict, connections, connectors=()) -> Path:
@@ -152,15 +150,17 @@ def write_ssd(path: Path, components: dict, connections, connectors=()) -> Path:
     return path
 
 
-def build_pythonfmu(script: Path, dest: Path) -> Path:
-    """`pythonfmu build -f SCRIPT -d DEST`, as a user builds an FMU, in a process of its own:
-    in this one, `pythonfmu` may already be the copy an FMU run here bundled (its
-    resources/pythonfmu, which has no binaries to put in a new FMU)."""
+def build_pythonfmu(script: Path, dest: Path, handle_state: bool = False) -> Path:
+    """`pythonfmu build -f SCRIPT -d DEST [--handle-state]`, as a user builds an FMU, in a
+    process of its own: in this one, `pythonfmu` may already be the copy an FMU run here
+    bundled (its resources/pythonfmu, which has no binaries to put in a new FMU: the FMU
+    built would have none)."""
     import subprocess
     import sys
 
     tool = Path(sys.executable).parent / "pythonfmu"
-    done = subprocess.run([str(tool), "build", "-f", str(script), "-d", str(dest)],
+    done = subprocess.run([str(tool), "build", "-f", str(script), "-d", str(dest),
+                           *(["--handle-state"] if handle_state else [])],
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return Path(dest) / f"{Path(script).stem}.fmu"

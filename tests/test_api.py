@@ -3,6 +3,7 @@ and the same one-line mistakes as the command line, and the README's example run
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -44,7 +45,13 @@ def test_api_run_gives_the_command_lines_results(tmp_path):
     assert r.columns == cli.dtype.names
     for name in r.columns:
         np.testing.assert_allclose(r[name], cli[name], rtol=1e-15, atol=0, err_msg=name)
-    assert r.verdict == "completed" and r.completed and r.stop_reason == "completed"
+    assert r.status == "completed" and r.completed and r.stop_reason == "completed"
+    # the one stability verdict: the command's, margin included
+    cli_metrics = json.loads((tmp_path / "cli" / "metrics.json").read_text())
+    assert (r.stable, r.stability_reason) == (cli_metrics["stable"],
+                                              cli_metrics["stability_reason"])
+    assert r.metrics["stability_margin"] == cli_metrics["stability_margin"]
+    assert r.verdict == {True: "stable", False: "UNSTABLE", None: "not judged"}[r.stable]
     assert r.metrics["max_task_error_mm"] > 0
     assert r.provenance["stop_time_s"] == 0.1 and r.provenance["digests"]
     assert not (tmp_path / "api").exists() and r.output_dir is None
@@ -122,14 +129,15 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # and writes its files here
     names = {"__name__": "__readme__"}
     exec(compile(code, "README.md", "exec"), names)
-    assert isinstance(names["r"], robocosim.Result) and names["r"].verdict == "completed"
+    assert isinstance(names["r"], robocosim.Result) and names["r"].status == "completed"
     written = sorted(p.name for p in tmp_path.iterdir() if p.name != "scenarios")
     assert written and all((tmp_path / n).stat().st_size > 0 for n in written)
 
 
 def test_api_run_that_stops_early_returns_what_it_recorded_and_says_why():
     r = robocosim.run(SIM2, step_size=2e-3)  # the loop diverges at this step
-    assert r.verdict == "stopped" and not r.completed
+    assert r.status == "stopped" and not r.completed
+    assert r.stable is False and r.verdict == "UNSTABLE"  # an unfinished run is not stable
     assert "non-finite" in r.stop_reason
     assert 1 < len(r["time"]) < 1001 and r.metrics["completed"] is False
     assert r.provenance["completed"] is False and r.provenance["stop_reason"] == r.stop_reason

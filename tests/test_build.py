@@ -224,3 +224,35 @@ def test_force_without_a_compiler_keeps_what_is_up_to_date(tmp_path, capsys, mon
     assert (out / "VendorMotor.fmu").is_file()
     assert f"{out}/Motor.fmu: built and validated" in text  # the others are rebuilt
     assert "native stepper: " in text and "not built" not in text.split("native stepper:")[1]
+
+
+def test_an_fmu_built_after_a_run_in_the_same_process_has_its_binaries(fmus, tmp_path):
+    """A pythonfmu FMU run in a process imports the pythonfmu copy it carries (without
+    binaries); a build in that process afterwards (the Python API building on demand)
+    must still use the installed pythonfmu, or the new FMU has no binary at all."""
+    import subprocess
+    import sys
+
+    code = f"""
+import sys, zipfile
+from pathlib import Path
+from robocosim.orchestrator.run.execution import run_scenario
+from robocosim.orchestrator.system.scenario import load_scenario
+sc = load_scenario({str(ROOT / "scenarios" / "sim2_task_space.toml")!r})
+sc.stop_time = 0.001
+assert run_scenario(sc, stepper="python").completed
+print("loaded", sys.modules["pythonfmu"].__file__)
+from robocosim.fmus.build import build_fmu
+fmu = build_fmu("Motor", Path({str(tmp_path)!r}), log=lambda m: None)
+print("binaries", *[n for n in zipfile.ZipFile(fmu).namelist() if n.startswith("binaries/")])
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr
+    lines = dict(line.split(" ", 1) for line in done.stdout.splitlines()
+                 if line.startswith(("loaded", "binaries")))
+    assert "/resources/pythonfmu/" in lines["loaded"]  # the FMU's copy was the one loaded
+    import fmpy
+
+    ours = f"binaries/{fmpy.platform}/Motor{fmpy.sharedLibraryExtension}"
+    assert ours in lines["binaries"].split(), lines["binaries"]

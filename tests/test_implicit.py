@@ -4,7 +4,6 @@ to with one iteration, and the order of the hold it iterates."""
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -334,11 +333,10 @@ def test_a_vendors_sampled_fmu_is_not_iterated_either(fmus, tmp_path, capsys):
     refused by name, not only robocosim's controller: a zero-order-hold gain built here
     with pythonfmu, its own names, closing a current loop on the motor. Gauss-Seidel runs
     the same system."""
-    from conftest import ROOT, write_ssd
-    from pythonfmu.builder import FmuBuilder
+    from conftest import ROOT, build_pythonfmu, write_ssd
 
-    gain = Path(FmuBuilder.build_FMU(ROOT / "tests" / "fmu_sources" / "HeldGain.py",
-                                     dest=tmp_path, canGetAndSetFMUstate=True))
+    gain = build_pythonfmu(ROOT / "tests" / "fmu_sources" / "HeldGain.py", tmp_path,
+                           handle_state=True)
     ssd = write_ssd(tmp_path / "held.ssd", {"motor": fmus["Motor"], "hold": gain},
                     [("hold.y", "motor.u1"), ("motor.i1", "hold.x")])
     args = ["run", str(ssd), "--stop-time", "0.01", "--step-size", "1e-4", "--no-plots"]

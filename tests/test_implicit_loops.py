@@ -16,17 +16,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, write_ssd
+from conftest import ROOT, build_pythonfmu, write_ssd
 from robocosim.orchestrator.cli.main import main
 
 
 @pytest.fixture(scope="module")
 def gain_fmu(tmp_path_factory) -> Path:
-    from pythonfmu.builder import FmuBuilder
-
     out = tmp_path_factory.mktemp("gain")
-    return Path(FmuBuilder.build_FMU(ROOT / "tests" / "fmu_sources" / "FeedthroughGain.py",
-                                     dest=out, canGetAndSetFMUstate=True))
+    return build_pythonfmu(ROOT / "tests" / "fmu_sources" / "FeedthroughGain.py", out,
+                           handle_state=True)
 
 
 def _loop(tmp_path, gain_fmu, hold, c_a, inner="gauss-seidel"):

@@ -97,12 +97,12 @@ def run_child(prefix: list[str], env: dict[str, str], runs: int, built: tuple[Pa
 def built(fmus, faulty_fmu, tmp_path_factory) -> tuple[Path, Path]:
     """The shipped FMUs (the child reads them from fmus/build), Faulty.fmu and an FMU
     whose instantiation fails."""
-    from pythonfmu.builder import FmuBuilder
+    from conftest import build_pythonfmu
 
     assert fmus["Motor"].parent == ROOT / "fmus" / "build", fmus["Motor"]
     out = tmp_path_factory.mktemp("refusing")
     (out / "Refusing.py").write_text(REFUSING)
-    return faulty_fmu, Path(FmuBuilder.build_FMU(out / "Refusing.py", dest=out))
+    return faulty_fmu, build_pythonfmu(out / "Refusing.py", out)
 
 
 def test_a_dozen_runs_exit_cleanly_under_glibc_heap_checks(built):

@@ -103,6 +103,7 @@ def test_a_run_report_leads_with_its_verdict(fmus, tmp_path):
 def test_every_text_in_the_page_is_escaped(tmp_path):
     (tmp_path / "odd.csv").write_text('name,value\n"<script>alert(1)</script>",<b>x</b>\n')
     (tmp_path / "notes.md").write_text("# <img src=x onerror=alert(2)>\n")
+    (tmp_path / "metrics.json").write_text('{"note": "<i>y</i>"}')  # a folder of results
     assert main(["report", str(tmp_path)]) == 0
     page = (tmp_path / "report.html").read_text()
     assert "<script>" not in page and "<b>x</b>" not in page and "<img src=x" not in page

@@ -232,7 +232,7 @@ def _add_verdict(scenario, result, out, metrics, margin=True):
     """The run's one stability verdict (outputs/verdict.py): its margin at the sweep's
     default settings where the run completed and is long enough (the run again, branched
     window by window on the Python stepper), then the thresholds and the margin judged;
-    written into metrics.json."""
+    written into `out`/metrics.json (none: the Python API's run in memory)."""
     from ..common.jsonio import write_json
     from ..outputs.verdict import judge
 
@@ -248,7 +248,8 @@ def _add_verdict(scenario, result, out, metrics, margin=True):
         metrics.update(margin_of_run(scenario))
     verdict = judge(metrics)
     metrics.update(verdict.as_dict())
-    write_json(out / "metrics.json", metrics)
+    if out is not None:
+        write_json(out / "metrics.json", metrics)
     return metrics
 
 

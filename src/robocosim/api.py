@@ -3,7 +3,7 @@
     import robocosim
     r = robocosim.run("scenarios/sim2_task_space.toml", stop_time=0.5,
                       set={"controller.beta": 100.0})
-    r["x"], r.metrics["max_task_error_mm"], r.verdict, r.stop_reason
+    r["x"], r.metrics["max_task_error_mm"], r.status, r.verdict, r.stability_reason
     r.plot(["x", "x_d"], path="x.png")
 
 :func:`run` prepares its scenario with ``robocosim run``'s own function
@@ -29,8 +29,8 @@ import numpy as np
 from robocosim.orchestrator.common.errors import RobocosimError
 from robocosim.orchestrator.core.observers import Observer
 
-#: verdicts of a run, as the command's exit codes say them (0, 1, 130/143)
-VERDICTS = ("completed", "stopped", "interrupted")
+#: how a run ended, as the command's exit codes say it (0, 1, 130/143)
+STATUSES = ("completed", "stopped", "interrupted")
 
 
 @dataclass
@@ -47,10 +47,28 @@ class Result:
     output_dir: Path | None = None
 
     @property
-    def verdict(self) -> str:
+    def status(self) -> str:
         """completed, stopped (a failure ended it early) or interrupted (a signal)."""
         return "completed" if self.completed else "interrupted" if self.interrupted \
             else "stopped"
+
+    @property
+    def stable(self) -> bool | None:
+        """The run's one stability verdict (metrics.json ``stable``, as ``robocosim run``
+        judges it): True, False, or None (not judged)."""
+        return self.metrics.get("stable")
+
+    @property
+    def stability_reason(self) -> str:
+        """Why: the signal, its value and the threshold (metrics.json)."""
+        return str(self.metrics.get("stability_reason") or "")
+
+    @property
+    def verdict(self) -> str:
+        """The stability verdict as every table shows it: stable, UNSTABLE, not judged."""
+        from robocosim.orchestrator.outputs.verdict import verdict_cell
+
+        return verdict_cell(self.stable)
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -78,7 +96,8 @@ class Result:
         return plot_columns(self.results, signals, path=path, ax=ax)
 
     def __repr__(self) -> str:
-        return (f"Result({self.verdict}, {len(self.results)} rows x {len(self.columns)} "
+        return (f"Result({self.status}, {self.verdict}, {len(self.results)} rows x "
+                f"{len(self.columns)} "
                 f"columns, stop_reason={self.stop_reason!r})")
 
 
@@ -131,11 +150,13 @@ class _Provenance(Observer):
 
 def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_period=None,
         set=None, record_every=None, record=None, strict_units=False, stepper="auto",
-        output_dir=None, overwrite=False, plots=False) -> Result:
+        output_dir=None, overwrite=False, plots=False, margin=True) -> Result:
     """Run a scenario (.toml) or an SSP system (folder, .ssd, .ssp) and return its
     :class:`Result`. Keywords are ``robocosim run``'s options; ``output_dir`` writes the
-    run's files there too (results.csv, metrics.json, run.json, the plots if ``plots``)."""
-    from robocosim.orchestrator.cli.run import _claim_output_dir, prepare_scenario
+    run's files there too (results.csv, metrics.json, run.json, the plots if ``plots``).
+    The verdict is the command's: the thresholds and, unless ``margin=False``
+    (``--no-margin``), the stability margin of a completed run."""
+    from robocosim.orchestrator.cli.run import _add_verdict, _claim_output_dir, prepare_scenario
     from robocosim.orchestrator.core.observers import TimeSeriesRecorder
     from robocosim.orchestrator.outputs.metrics import compute_metrics
     from robocosim.orchestrator.outputs.run_files import run_metadata
@@ -159,10 +180,7 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
     if output_dir is None:
         recorder = TimeSeriesRecorder(sc.record_every, keep=True)
         result = run_scenario(sc, [recorder, provenance], stepper=stepper)
-        metrics = compute_metrics(result)
-        from robocosim.orchestrator.outputs.verdict import judge
-
-        metrics.update(judge(metrics).as_dict())  # as metrics.json has it (the thresholds')
+        metrics = _add_verdict(sc, result, None, compute_metrics(result), margin=margin)
         out = None
     else:
         from robocosim.orchestrator.outputs.run_files import RunFilesWriter
@@ -175,7 +193,7 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
             result = run_scenario(sc, [recorder, writer, provenance], stepper=stepper)
         if writer.failure is not None:
             raise RobocosimError(f"run files not written: {writer.failure}")
-        metrics = dict(writer.metrics)
+        metrics = _add_verdict(sc, result, out, dict(writer.metrics), margin=margin)
     meta = {**(provenance.metadata or {}), **run_metadata(result.scenario, result=result)}
     return Result(results=recorder.results(), metrics=metrics, completed=result.completed,
                   stop_reason=result.stop_reason, provenance=meta,
