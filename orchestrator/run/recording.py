@@ -22,6 +22,7 @@ from ..core.slave import close_matches
 #: variable types the bus can read into a results column (bus.discrete_port)
 RECORDABLE_TYPES = ("Real", "Float64", "Integer", "Int32", "Int64", "Enumeration", "Boolean")
 READABLE = ("output", "local", "parameter", "calculatedParameter")  # the bus reads no input
+_SAID: set = set()  # the outputs not recorded, said once a process for each system
 
 
 @dataclass
@@ -65,6 +66,15 @@ def plan_recording(scenario, system, slaves) -> Recording:
         return Recording(extra, keep)
     if any(kind == "output" for kind in system.connectors.values()):
         return Recording([], None)
-    return Recording([f"{inst}.{v.name}" for inst, s in slaves.items()
-                      for v in s.model_description.modelVariables
-                      if v.causality == "output" and v.type in RECORDABLE_TYPES], None)
+    outputs = [(f"{inst}.{v.name}", v.type) for inst, s in slaves.items()
+               for v in s.model_description.modelVariables if v.causality == "output"]
+    left = [f"{name} ({kind})" for name, kind in outputs if kind not in RECORDABLE_TYPES]
+    if left and (str(where), tuple(left)) not in _SAID:  # said (once: the margin's runs
+        import logging  # set the system up again)
+
+        _SAID.add((str(where), tuple(left)))
+
+        logging.getLogger("robocosim").warning(
+            "%s: not recorded: %s: results hold numbers (Real, Integer, Enumeration, "
+            "Boolean)", where, ", ".join(left))
+    return Recording([name for name, kind in outputs if kind in RECORDABLE_TYPES], None)
