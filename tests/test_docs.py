@@ -41,7 +41,7 @@ def test_a_scenario_key_without_words_stops_the_page(monkeypatch):
 
 def test_readme_is_a_front_page_of_two_screens_with_links_that_exist():
     lines = README.splitlines()
-    assert 150 <= len(lines) <= 250, f"README.md has {len(lines)} lines"
+    assert len(lines) <= 200, f"README.md has {len(lines)} lines: move the detail into docs/"
     assert "../shared" not in README  # not in a clone, nor in the wheel's metadata
     links = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", README)
     assert len(links) >= 10

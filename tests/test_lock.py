@@ -70,6 +70,8 @@ def test_the_lock_refuses_a_pin_outside_its_range():
 
 @pytest.mark.skipif(sys.prefix != str(ROOT / ".venv"),
                     reason="not the checkout's .venv made by dev/setup")
+@pytest.mark.skipif(sys.version_info[:2] != (3, 11),
+                    reason="the lock is for Python 3.11; dev/setup installs the ranges here")
 def test_dev_setup_installed_exactly_the_locked_versions():
     def installed(name):
         try:
