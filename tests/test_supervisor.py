@@ -113,10 +113,7 @@ def test_an_fmu_that_dies_in_do_step_is_named_and_every_row_before_is_kept(
     assert done.returncode == 1, done.stderr
     last = done.stderr.strip().splitlines()[-1]
     assert how in last, last
-    if stepper == "native":  # the C stepper marks every call it begins
-        assert "bad: fmi2DoStep at t = 0.1 s" in last, last
-    else:
-        assert "stepping (Python stepper)" in last, last
+    assert "bad: fmi2DoStep at t = 0.1 s" in last, last  # each stepper marks every call
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and how in metrics["stop_reason"]
     run = json.loads((out / "run.json").read_text())

@@ -5,7 +5,8 @@ beforehand, into an anonymous shared mapping made by the supervisor before the
 fork (:mod:`.supervisor`): the phase of the run (loading, initialising, stepping,
 "motor: fmi2Terminate", ...), the names of the native stepper's ports, and the
 native stepper's failure record, which its C code fills before every FMU call
-(``stepper.c``: port, call, status -1 = begun, time). Outside a supervised run
+(``stepper.c``: port, call, status -1 = begun, time; the Python stepper's calls through
+:func:`mark_calls`). Outside a supervised run
 :data:`SHARED` is None and every function here does nothing.
 
 Layout (bytes): 0-23 the stepper's ``rc_failure`` (long port, int call, int status,
@@ -117,6 +118,31 @@ def observers() -> list:
     return [Heartbeat()] if SHARED is not None else []
 
 
+def mark_calls(ports) -> None:
+    """The Python stepper's counterpart of stepper.c's record: each port's get, set and
+    doStep wrapped to note the call it begins (port, call, status -3: begun, at the time
+    of the heartbeat's point) before making it, and that it returned (status -2: none in
+    progress) after: two stores a call, and only in a supervised child. A crash inside an
+    FMU call then names the FMU and the call; one elsewhere, the phase."""
+    if SHARED is None:
+        return
+    _put(_PORTS, "\n".join(p.name for p in ports))
+    shared, done = SHARED, struct.pack("<i", -2)
+
+    def marked(call, begun):
+        def wrapper(*args):
+            shared[0:16] = begun
+            status = call(*args)
+            shared[12:16] = done
+            return status
+        return wrapper
+
+    for i, p in enumerate(ports):
+        get, set_, step = (struct.pack("<qii", i, call, -3) for call in (0, 1, 2))
+        p.get, p.set, p.do_step = (marked(p.get, get), marked(p.set, set_),
+                                   marked(p.do_step, step))
+
+
 def read(shared: mmap.mmap) -> dict:
     """What the child wrote: {phase, call (the stepper's call begun or failed, or None),
     instance, t}."""
@@ -127,5 +153,7 @@ def read(shared: mmap.mmap) -> dict:
     ports = text(_PORTS).split("\n")
     found = {"phase": text(_PHASE), "call": None, "instance": None, "t": None}
     if status != -2 and 0 <= call < len(CALLS) and 0 <= port < len(ports) and ports[port]:
+        if status == -3:  # the Python stepper's: the time is the heartbeat's point
+            t = BEAT.unpack_from(shared, 32)[1]
         found.update(call=CALLS[call], instance=ports[port], t=t)
     return found

@@ -140,6 +140,8 @@ class Execution:
                 raise ScenarioError("the native stepper is not available (no C compiler?)")
             if lib is not None:
                 self.native = NativeStepper(lib, self.bus, sc.algorithm, sc.order)
+        if self.native is None:  # the Python stepper's FMU calls, noted for a supervisor
+            call_marker.mark_calls(list(self.bus.ports.values()))
         if sc.controller:
             period = sc.step_size * sc.controller_decimation()
             try:
