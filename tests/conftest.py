@@ -150,8 +150,9 @@ def write_ssd(path: Path, components: dict, connections, connectors=()) -> Path:
     return path
 
 
-def build_pythonfmu(script: Path, dest: Path, handle_state: bool = False) -> Path:
-    """`pythonfmu build -f SCRIPT -d DEST [--handle-state]`, as a user builds an FMU, in a
+def build_pythonfmu(script: Path, dest: Path, handle_state: bool = False,
+                    flags=()) -> Path:
+    """`pythonfmu build -f SCRIPT -d DEST [--handle-state] [FLAGS]`, as a user builds an FMU, in a
     process of its own: in this one, `pythonfmu` may already be the copy an FMU run here
     bundled (its resources/pythonfmu, which has no binaries to put in a new FMU: the FMU
     built would have none)."""
@@ -160,7 +161,7 @@ def build_pythonfmu(script: Path, dest: Path, handle_state: bool = False) -> Pat
 
     tool = Path(sys.executable).parent / "pythonfmu"
     done = subprocess.run([str(tool), "build", "-f", str(script), "-d", str(dest),
-                           *(["--handle-state"] if handle_state else [])],
+                           *(["--handle-state"] if handle_state else []), *flags],
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return Path(dest) / f"{Path(script).stem}.fmu"

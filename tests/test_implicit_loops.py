@@ -78,6 +78,26 @@ def test_the_mean_hold_on_an_algebraic_loop_is_refused_not_reported_converged(
     assert metrics["completed"] is False and "algebraic loop" in metrics["stop_reason"]
 
 
+@pytest.fixture(scope="module")
+def fixed_step_gain(tmp_path_factory) -> Path:
+    """The same gain, declared unable to vary its step (it cannot be asked at h / 2) and
+    with no dependencies in its ModelStructure (pythonfmu writes none: every input)."""
+    out = tmp_path_factory.mktemp("fixed_gain")
+    return build_pythonfmu(ROOT / "tests" / "fmu_sources" / "FeedthroughGain.py", out,
+                           handle_state=True, flags=["--no-variable-step"])
+
+
+def test_the_mean_hold_judges_an_fmu_without_variable_steps_by_its_model_structure(
+        tmp_path, fixed_step_gain, capsys):
+    code, out = _loop(tmp_path, fixed_step_gain, "mean", 1.0)
+    err = capsys.readouterr().err
+    assert code == 1 and "form an algebraic loop" in err, err
+    code, out = _loop(tmp_path, fixed_step_gain, "end", 1.0)
+    assert code == 0
+    rows = np.genfromtxt(out / "results.csv", delimiter=",", names=True)
+    np.testing.assert_allclose(rows["ya"][1:], 2.0, atol=1e-8)
+
+
 def test_the_mean_hold_takes_a_feedthrough_in_a_chain_as_any_signal(tmp_path, gain_fmu):
     """a -> b, no way back: no algebraic loop, the mean hold runs. The source a is a
     constant 1.5 (k = 0.5, c = 1, its unconnected input at its start 1), which it outputs

@@ -317,12 +317,16 @@ class ImplicitAlgorithm:
         feedthrough is an algebraic loop, and the mean hold is refused naming it; a
         feedthrough in a chain, or in a loop through a state, is held as any signal.
         FMI 2.0 leaves the dependencies optional (absent: on every input), so the FMU is
-        asked, not its model description. An FMU that cannot take the half step is not
-        asked."""
+        asked, not its model description; an FMU that cannot take the half step is judged
+        by its ModelStructure instead (an output that lists a coupled input, or lists no
+        dependencies at all, counts as a feedthrough)."""
         direct = set()  # (port name, output index) that respond at once to the inputs
         for (p, idx), state in zip(((p, idx) for stage in self.stages for p, idx in stage),
                                    states):
-            if not idx or not p.slave.capabilities.canHandleVariableCommunicationStepSize:
+            if not idx:
+                continue
+            if not p.slave.capabilities.canHandleVariableCommunicationStepSize:
+                direct.update(self._declared_feedthrough(p, idx))
                 continue
             change = {}
             for dt in (h, 0.5 * h):
@@ -351,6 +355,17 @@ class ImplicitAlgorithm:
                 "instant: its response to them does not shrink with the step), and the mean "
                 "hold's fixed point is not the loop's solution; set implicit_hold = \"end\"",
                 loop[0].split(".")[0])
+
+    def _declared_feedthrough(self, p, idx):
+        """(port name, output index) of the outputs whose ModelStructure dependencies
+        name one of the port's coupled inputs, or are absent (FMI 2.0: every input)."""
+        coupled = {p.in_names[self.transfers[j][1]] for j in idx}
+        deps = {u.variable.name: u.dependencies
+                for u in getattr(p.slave.model_description, "outputs", None) or ()}
+        for i, name in enumerate(p.out_names):
+            listed = deps.get(name)  # not listed, or no dependencies attribute: every input
+            if listed is None or coupled & {v.name for v in listed}:
+                yield p.name, i
 
     def _algebraic_loop(self, direct) -> list[str]:
         """A cycle of connections through feedthrough outputs only, as the outputs'
