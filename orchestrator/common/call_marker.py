@@ -119,11 +119,12 @@ def observers() -> list:
 
 
 def mark_calls(ports) -> None:
-    """The Python stepper's counterpart of stepper.c's record: each port's get, set and
-    doStep wrapped to note the call it begins (port, call, status -3: begun, at the time
-    of the heartbeat's point) before making it, and that it returned (status -2: none in
-    progress) after: two stores a call, and only in a supervised child. A crash inside an
-    FMU call then names the FMU and the call; one elsewhere, the phase."""
+    """The Python stepper's counterpart of stepper.c's record: each port's doStep (where
+    an FMU does its work, and so crashes or hangs) wrapped to note the call it begins
+    (port, call, status -3: begun, at the time of the heartbeat's point) before making
+    it, and that it returned (status -2: none in progress) after: two stores a step, and
+    only in a supervised child. A crash inside fmi2DoStep then names the FMU and the
+    call; one elsewhere (fmi2GetReal, Python code), the phase and the last point."""
     if SHARED is None:
         return
     _put(_PORTS, "\n".join(p.name for p in ports))
@@ -137,10 +138,9 @@ def mark_calls(ports) -> None:
             return status
         return wrapper
 
-    for i, p in enumerate(ports):
-        get, set_, step = (struct.pack("<qii", i, call, -3) for call in (0, 1, 2))
-        p.get, p.set, p.do_step = (marked(p.get, get), marked(p.set, set_),
-                                   marked(p.do_step, step))
+    for i, p in enumerate(ports):  # doStep only: get and set marked too cost +18 % on
+        # Simulation 2's Python stepper (a Python call each), doStep alone about 5 %
+        p.do_step = marked(p.do_step, struct.pack("<qii", i, 2, -3))
 
 
 def read(shared: mmap.mmap) -> dict:
