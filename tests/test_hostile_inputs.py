@@ -272,3 +272,38 @@ def test_a_scenario_file_name_that_is_no_plain_name_still_loads(fmus, tmp_path):
     f.write_text(scenario(tmp_path, lambda t: t.replace('name = "sim2_task_space"\n', ""))
                  .read_text())
     assert load_scenario(f).name == "run _copy_"
+
+
+@pytest.mark.parametrize("setting, source", [("motor.qd1=5", "arm.qd1"),
+                                             ("arm.tau1=100", "motor.tau1")])
+def test_a_start_value_for_an_input_a_connection_feeds_is_refused(fmus, tmp_path, capsys,
+                                                                  setting, source):
+    """Once accepted, recorded in run.json and without effect (the connection sets the
+    input at initialisation and every step): now refused, naming the source."""
+    assert run(tmp_path, SIM2, "--set", setting) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    name = setting.split("=")[0]
+    assert f"start value(s) {name} (fed by {source})" in line, line
+    assert "would not be used" in line
+
+
+def test_a_declared_input_left_out_of_the_connections_is_warned_of(fmus, tmp_path, capsys,
+                                                                    caplog):
+    """motor.qd2 declared as a connector but its connection deleted: the back EMF of
+    motor 2 stays 0 for the whole run. Allowed by SSP, so a warning, in check and run."""
+    ssd = (SCENARIOS / "systems" / "motor_arm" / "SystemStructure.ssd").read_text()
+    ssd = ssd.replace("../../../fmus/build/", f"{ROOT / 'fmus' / 'build'}/")
+    line = '<ssd:Connection startElement="arm" startConnector="qd2" endElement="motor" ' \
+           'endConnector="qd2"/>'
+    assert line in ssd
+    (tmp_path / "SystemStructure.ssd").write_text(ssd.replace(line, ""))
+    bonds = 'power_bonds = [["motor.tau1", "arm.qd1"], ["motor.tau2", "arm.qd2"]]\n'
+    f = scenario(tmp_path, lambda t: t.replace(
+        f'system = "{SCENARIOS / "systems" / "motor_arm"}"', f'system = "{tmp_path}"')
+        .replace(bonds, ""))  # the bond of motor 2 is broken with its connection
+    said = "motor.qd2: an input the SSD declares, in no connection and set by no value"
+    assert main(["check", str(f)]) == 0
+    assert said in capsys.readouterr().out
+    with caplog.at_level("WARNING", logger="robocosim"):
+        assert run(tmp_path, f) == 0
+    assert said in caplog.text

@@ -517,3 +517,35 @@ def test_a_results_npz_that_cannot_be_written_is_no_completed_run(fmus, tmp_path
     for name in ("metrics.json", "run.json"):
         data = json.loads((out / name).read_text())
         assert data["completed"] is False and "results.npz: not written" in data["stop_reason"]
+
+
+@pytest.mark.parametrize("signum, exit_code, label", [(signal.SIGINT, 130, "Ctrl-C"),
+                                                      (signal.SIGTERM, 143, "SIGTERM")])
+def test_a_stop_signal_while_the_margin_is_measured_leaves_no_margin_and_its_exit_code(
+        fmus, tmp_path, signum, exit_code, label):
+    """The run completes, then its margin is measured (the run again, window by window):
+    a signal then ends the margin at its next step. metrics.json has no margin (not one
+    from the windows done so far), the run's rows are whole, the exit code says it."""
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "robocosim", "run", str(SIM2), "--stop-time", "1.0",
+         "--output-dir", str(out), "--no-plots", "--stepper", "python"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path,
+        preexec_fn=default_sigint)
+    end = time.monotonic() + 120
+    while not (out / "metrics.json").exists():  # written when the run itself is done
+        assert proc.poll() is None and time.monotonic() < end, proc.stderr.read()
+        time.sleep(0.05)
+    time.sleep(1.0)  # into the margin's windows
+    proc.send_signal(signum)
+    stdout, stderr = proc.communicate(timeout=60)
+    stderr = stderr.decode()
+    assert proc.returncode == exit_code, stderr
+    assert f"interrupted by {label} while the stability margin was measured" in stderr
+    assert "Traceback" not in stderr
+    metrics = _strict_json(out / "metrics.json")
+    assert metrics["completed"] is True and metrics["stability_margin"] is None
+    assert f"interrupted by {label}" in metrics["margin_error"]
+    assert "no stability margin" in metrics["stability_reason"]
+    assert len(_rows(out / "results.csv")) == 10001  # every row of the run: t = 0 .. 1 s

@@ -330,6 +330,8 @@ def _law_returning(kind):
                 return (*u, 0.0), sig
             if kind == "nan" and t >= 0.002:
                 return (u[0], float("nan")), sig
+            if kind == "text" and t >= 0.002:  # a user's law returning text
+                return ("12", u[1]), sig
             return u, sig
 
     return Odd
@@ -337,8 +339,9 @@ def _law_returning(kind):
 
 @pytest.mark.parametrize("kind, stop_reason", [
     ("numpy", None),
-    ("three", "controller 'odd_three' returned 3 commands and 6 signals, not 2 and 6, "
-              "at t = 0.002 s"),
+    ("three", "controller 'odd_three' returned 3 commands, not 2, at t = 0.002 s"),
+    ("text", "controller 'odd_text' returned commands that are not numbers ('12' of type "
+             "str) at t = 0.002 s"),
     ("nan", "controller 'odd_nan' returned non-finite commands"),
 ])
 def test_a_result_the_c_loop_hands_back_is_judged_as_before(fmus, monkeypatch, kind,

@@ -261,8 +261,18 @@ algorithm = "jacobi"
     assert "KilledWorker" not in done.stderr
 
 
-def test_overwrite_removes_a_killed_npz_runs_streamed_rows_too():
+def test_the_rows_of_a_killed_npz_run_are_an_earlier_run_of_the_folder(
+        misbehaving_system, tmp_path):
+    """A run killed outright (supervisor too) leaves only the streamed rows: the next run
+    into the folder is refused as over an earlier run, and --overwrite removes them."""
     from robocosim.orchestrator.outputs.run_files import NPZ_ROWS
-    from robocosim.orchestrator.outputs.run_folder import RUN_FILES
 
-    assert NPZ_ROWS in RUN_FILES and "crash_traceback.txt" in RUN_FILES
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / NPZ_ROWS).write_text('"time","bad.y"\n0,0\n')
+    done = _run(misbehaving_system, out, 0)
+    assert done.returncode == 2 and "holds an earlier run" in done.stderr, done.stderr
+    assert (out / NPZ_ROWS).exists()
+    done = _run(misbehaving_system, out, 0, "--overwrite")
+    assert done.returncode == 0, done.stderr
+    assert not (out / NPZ_ROWS).exists() and (out / "results.csv").exists()

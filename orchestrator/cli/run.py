@@ -213,8 +213,15 @@ def _run_in(args, scenario, out: Path) -> int:
     metrics = dict(writer.metrics)  # as written to metrics.json
     if args.reference:
         metrics = _add_reference(scenario, result, out, metrics, writer)
-    metrics = _add_verdict(scenario, result, out, metrics, margin=not args.no_margin)
+    metrics, signum = _add_verdict(scenario, result, out, metrics, margin=not args.no_margin)
     print_summary(result, metrics, writer.files)
+    if signum is not None:  # the run is whole; its margin was not measured
+        from ..common.interrupts import NAMES
+
+        print(f"robocosim: interrupted by {NAMES.get(signum, signum)} while the stability "
+              f"margin was measured: the run's files in {out} are whole, metrics.json has "
+              "no margin", file=sys.stderr)
+        return 128 + int(signum)
     if not result.completed:
         kept = (f"metrics.json covers the run up to t = {result.stop_time_reached:.6g} s"
                 if recorder.write_failure else  # results.csv ends where the file failed
@@ -236,21 +243,30 @@ def _add_verdict(scenario, result, out, metrics, margin=True):
     from ..common.jsonio import write_json
     from ..outputs.verdict import judge
 
+    signum = None
     if not margin:
         metrics.update(stability_margin=None, margin_at=None,
                        margin_error="no margin: --no-margin")
     elif result.completed:
+        from ..common.interrupts import StopRequests
+        from ..studies.margin import MarginInterrupted
         from ..studies.sweep import margin_of_run
 
         if sys.stderr.isatty():
             print("measuring the stability margin (--no-margin skips it) ...",
                   file=sys.stderr, flush=True)
-        metrics.update(margin_of_run(scenario))
+        with StopRequests() as stop:  # a stop request ends the margin, not the files
+            try:
+                metrics.update(margin_of_run(scenario, stop))
+            except MarginInterrupted as err:  # no margin from the windows done so far
+                metrics.update(stability_margin=None, margin_at=None,
+                               margin_error=f"no margin: {err} while it was measured")
+        signum = stop.signum
     verdict = judge(metrics)
     metrics.update(verdict.as_dict())
     if out is not None:
         write_json(out / "metrics.json", metrics)
-    return metrics
+    return metrics, signum
 
 
 def _add_reference(scenario, result, out, metrics, writer):

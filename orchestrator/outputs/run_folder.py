@@ -23,12 +23,12 @@ from pathlib import Path
 from ..common.errors import RobocosimError
 
 LOCK_NAME = ".robocosim.lock"
-RUN_MARKERS = ("results.csv", "metrics.json", "results.npz")
+#: (.results.npz.rows.csv: run_files.NPZ_ROWS, the rows of an npz run killed outright)
+RUN_MARKERS = ("results.csv", "metrics.json", "results.npz", ".results.npz.rows.csv")
 #: the files a run writes (plots.py's names), removed by --overwrite
 RUN_FILES = (*RUN_MARKERS, "run.json", "reference.csv", "task_space_path.png",
              "task_error.png", "joint_error.png", "voltages.png", "currents.png",
-             "torques.png", "report.html", "crash_traceback.txt",
-             ".results.npz.rows.csv")  # run_files.NPZ_ROWS: a killed npz run's rows
+             "torques.png", "report.html", "crash_traceback.txt")
 #: the files that say which kind of result a folder holds (runs.csv: by its header)
 KIND_MARKERS = (("run", RUN_MARKERS), ("sweep", ("max_stable_step.json",)),
                 ("robustness study", ("study.json",)),

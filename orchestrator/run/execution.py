@@ -514,18 +514,16 @@ class Execution:
                         raise SimulationError(f"controller '{controller.name}' raised "
                                               f"{type(err).__name__}: {err} at t = {t:.10g} s"
                                               ) from err
-                    # a finite sum: every command is finite (else each one is looked at)
-                    if not isfinite(sum(u)) and not all(map(isfinite, u)):
-                        raise SimulationError(f"controller '{controller.name}' returned "
-                                              f"non-finite commands {tuple(u)} at t = {t:.10g} s")
-                    try:  # ctypes refuses a sequence of another length
-                        commands[:n_u] = u
+                    try:  # a finite sum: every command is finite (else each is looked at)
+                        if not isfinite(sum(u)) and not all(map(isfinite, u)):
+                            raise SimulationError(
+                                f"controller '{controller.name}' returned non-finite "
+                                f"commands {tuple(u)} at t = {t:.10g} s")
+                        commands[:n_u] = u  # ctypes refuses another length or type
                         signals[:n_sig] = sig
                     except (TypeError, ValueError):
-                        raise SimulationError(
-                            f"controller '{controller.name}' returned {len(u)} commands and "
-                            f"{len(sig)} signals, not {n_u} and {n_sig}, at t = {t:.10g} s"
-                            ) from None
+                        raise SimulationError(_bad_commands(controller.name, u, sig, n_u,
+                                                            n_sig, t)) from None
                     if k < final:
                         write(u)
                 for obs in seen:
@@ -677,6 +675,27 @@ def fit_or_refuse(scenario: Scenario, system):
         loud = any(w in note for w in ("declares", "shares valueReference", " defines '"))
         log.log(logging.WARNING if loud else logging.INFO, "%s", note)
     return fit
+
+
+def _bad_commands(name, u, sig, n_u, n_sig, t) -> str:
+    """Why a controller's (commands, signals) cannot be used: not sequences of numbers, or
+    not as many as it declares."""
+    import numbers
+
+    for what, values, n in (("commands", u, n_u), ("signals", sig, n_sig)):
+        try:
+            items = list(values)
+        except TypeError:
+            return (f"controller '{name}' returned {what} {values!r:.60}, not a sequence of "
+                    f"{n} numbers, at t = {t:.10g} s")
+        wrong = [v for v in items if isinstance(v, bool) or not isinstance(v, numbers.Real)]
+        if wrong:
+            return (f"controller '{name}' returned {what} that are not numbers "
+                    f"({wrong[0]!r:.40} of type {type(wrong[0]).__name__}) at t = {t:.10g} s")
+        if len(items) != n:
+            return (f"controller '{name}' returned {len(items)} {what}, not {n}, at "
+                    f"t = {t:.10g} s")
+    return f"controller '{name}' returned commands that cannot be used at t = {t:.10g} s"
 
 
 def run_scenario(scenario: Scenario, observers=(), logging_on=True,

@@ -155,13 +155,23 @@ def _plain(value) -> bool:
     return False
 
 
+class MarginInterrupted(Exception):
+    """A stop request (Ctrl-C, SIGTERM) came while the margin was measured: no margin,
+    rather than one from the windows done so far."""
+
+
 class CosimLoop:
     """One co-simulation run driven a step at a time, in the order of Execution._run
     (controller sample at its points, then the algorithm's step), with the Python
-    stepper; saved and restored whole for branching."""
+    stepper; saved and restored whole for branching. `stop`: a StopRequests whose signal
+    ends the loop at its next step (MarginInterrupted)."""
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, stop=None):
+        from ..common import call_marker
         from ..run.execution import Execution
+
+        self.stop = stop
+        call_marker.phase("stability margin (the run again, window by window)")
 
         self.ex = ex = Execution(scenario, (), logging_on=False, stepper="python")
         n_steps = ex._count_steps()
@@ -186,6 +196,8 @@ class CosimLoop:
         return self.t0 + self.k * self.h
 
     def step(self) -> None:
+        if self.stop is not None and self.stop.signum is not None:
+            raise MarginInterrupted(f"interrupted by {self.stop.describe()}")
         ex, t = self.ex, self.t
         c = ex.controller
         if c is not None and self.k % self.decimation == 0:
@@ -344,9 +356,9 @@ def scan_margin(loop, settings: MarginSettings, stop_time: float, floor: float) 
     return worst
 
 
-def cosim_margin(scenario, settings: MarginSettings) -> Margin:
+def cosim_margin(scenario, settings: MarginSettings, stop=None) -> Margin:
     """The stability margin of one co-simulation run (see the module's docstring)."""
-    loop = CosimLoop(scenario)
+    loop = CosimLoop(scenario, stop)
     try:
         return scan_margin(loop, settings, scenario.stop_time, FLOOR_COSIM)
     finally:

@@ -196,7 +196,7 @@ def _warm_cache(spec: dict) -> None:
 run_one.prepare = _warm_cache
 
 
-def _margin_of(sc, settings: dict | None, monolithic: bool) -> dict:
+def _margin_of(sc, settings: dict | None, monolithic: bool, stop=None) -> dict:
     """The MARGIN columns of a run: the margin and where, or why there is none."""
     from ..common.errors import FmuError, SimulationError
     from .margin import MarginUnavailable, cosim_margin, reference_margin
@@ -211,7 +211,7 @@ def _margin_of(sc, settings: dict | None, monolithic: bool) -> dict:
 
             m = reference_margin(cosim_plant(sc), ms)
         else:
-            m = cosim_margin(sc, ms)
+            m = cosim_margin(sc, ms, stop)
     except FmuError as err:  # an FMU that cannot save its state: the margin cannot branch
         return {"stability_margin": None, "margin_at": None,
                 "margin_error": f"{NOT_APPLICABLE}{err}"}
@@ -239,13 +239,14 @@ def auto_margin_settings(sc) -> MarginSettings | str:
     return auto
 
 
-def margin_of_run(sc) -> dict:
+def margin_of_run(sc, stop=None) -> dict:
     """The MARGIN columns of one run of `sc` at the default settings (`robocosim run`, a
-    robustness study's run), or why there is none."""
+    robustness study's run), or why there is none. `stop`: a StopRequests; its signal
+    raises margin.MarginInterrupted at the margin run's next step."""
     settings = auto_margin_settings(sc)
     if isinstance(settings, str):
         return {"stability_margin": None, "margin_at": None, "margin_error": settings}
-    return _margin_of(sc, settings.as_dict(), monolithic=False)
+    return _margin_of(sc, settings.as_dict(), monolithic=False, stop=stop)
 
 
 @dataclass

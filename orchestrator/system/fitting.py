@@ -202,7 +202,28 @@ def fit_system(system: SystemStructure, replace: dict, ports: dict, scenario=Non
             fit.problems += check_capabilities(scenario, fit.model_descriptions)
             fit.start_values = _typed_start_values(scenario, new, fit, variables)
             fit.problems += _scenario_problems(scenario, new, variables, system)
+        fit.warnings += _unfed_inputs(system, variables, fit.binding_values,
+                                      scenario.start_values if scenario is not None else {})
     return fit
+
+
+def _unfed_inputs(system: SystemStructure, variables, bindings, start_values) -> list[str]:
+    """A component input the SSD declares as a connector, that no connection feeds and no
+    value sets, keeps its FMU's start value for the whole run: allowed, but most often a
+    connection left out (motor.qd2: the back EMF of motor 2 at 0), so it is said."""
+    ended = {(c.end.element, c.end.connector) for c in system.connections}
+    said = []
+    for (element, name), decl in system.declarations.items():
+        key = f"{element}.{name}"
+        if element is None or decl.kind != "input" or (element, name) in ended \
+                or key in bindings or key in start_values:
+            continue
+        v = variables.get(element, {}).get(name)
+        start = getattr(v, "start", None) if v is not None else None
+        said.append(f"{key}: an input the SSD declares, in no connection and set by no "
+                    f"value: it keeps its start value ({start if start is not None else 'none'}"
+                    ") for the whole run")
+    return said
 
 
 def _scenario_problems(sc, system: SystemStructure, variables, original) -> list[str]:
@@ -210,6 +231,14 @@ def _scenario_problems(sc, system: SystemStructure, variables, original) -> list
     the connectors it reads and drives, the initial state it sets), its output variables."""
     where = sc.path or "scenario"
     problems = []
+    # a component input a connection feeds takes its source's value at initialisation
+    # (initial_inputs.py) and at every step: a start value for it would not be used
+    fed = {str(c.end): str(c.start) for c in system.connections if c.end.element is not None}
+    unused = [f"{k} (fed by {fed[k]})" for k in sc.start_values if k in fed]
+    if unused:
+        problems.append(f"{where}: start value(s) {', '.join(unused)}: a connection sets "
+                        "these inputs from their source at initialisation and at every step, "
+                        "so the value would not be used; set the source instead")
     if sc.controller:
         from robocosim.controllers import make_controller
 

@@ -180,7 +180,8 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
     if output_dir is None:
         recorder = TimeSeriesRecorder(sc.record_every, keep=True)
         result = run_scenario(sc, [recorder, provenance], stepper=stepper)
-        metrics = _add_verdict(sc, result, None, compute_metrics(result), margin=margin)
+        metrics, signum = _add_verdict(sc, result, None, compute_metrics(result),
+                                       margin=margin)
         out = None
     else:
         from robocosim.orchestrator.outputs.run_files import RunFilesWriter
@@ -193,7 +194,9 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
             result = run_scenario(sc, [recorder, writer, provenance], stepper=stepper)
         if writer.failure is not None:
             raise RobocosimError(f"run files not written: {writer.failure}")
-        metrics = _add_verdict(sc, result, out, dict(writer.metrics), margin=margin)
+        metrics, signum = _add_verdict(sc, result, out, dict(writer.metrics), margin=margin)
+    if signum is not None:  # Ctrl-C (or SIGTERM) while the margin was measured
+        raise KeyboardInterrupt(metrics.get("margin_error"))
     meta = {**(provenance.metadata or {}), **run_metadata(result.scenario, result=result)}
     return Result(results=recorder.results(), metrics=metrics, completed=result.completed,
                   stop_reason=result.stop_reason, provenance=meta,
