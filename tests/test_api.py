@@ -155,3 +155,35 @@ def test_api_study_keywords_spell_the_commands_options():
                     "--vary", "arm.m2=0.5:2", "--vary", "controller.motor_factor=0.9:3",
                     "--criterion", "max_task_error_mm<=20", "--no-margins",
                     "--output-dir", "out/rb"]
+
+
+def test_a_study_from_a_script_without_a_main_guard_says_so(tmp_path):
+    """Dask's workers are new Python processes that import the script again: without
+    `if __name__ == "__main__":` each would run the study (and every run before it)
+    once more. The workers' copies stop at once with one line; the script is told why."""
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "import robocosim\n"
+        "print('body', flush=True)\n"
+        f"robocosim.sweep({str(SIM2)!r}, step_sizes=[1e-4], stop_time=0.01, "
+        f"no_margin=True, no_bisect=True, workers=1, output_dir={str(tmp_path / 'sw')!r})\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=300)
+    assert done.returncode == 1
+    assert done.stdout.count("body") >= 1
+    assert "robocosim.sweep: called again by a worker process importing" in done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert "the Dask workers did not start" in last and '__name__ == "__main__"' in last
+    runs = tmp_path / "sw" / "runs.csv"  # no run was made
+    assert not runs.exists() or len(runs.read_text().strip().splitlines()) <= 1
+
+
+def test_api_keywords_take_numpy_numbers_and_refuse_what_is_not_meant():
+    # 0.0625 is exact in float32; the value is honoured as given (float32(1e-4) is not 1e-4)
+    r = robocosim.run(SIM2, stop_time=np.float32(0.0625), step_size=np.float64(1e-4),
+                      margin=False)
+    assert r.completed and r.provenance["stop_time_s"] == 0.0625
+    with pytest.raises(RobocosimError, match=r"output_dir=5: must be a path"):
+        robocosim.run(SIM2, stop_time=0.005, output_dir=5)
+    with pytest.raises(RobocosimError, match=r"no_margin='yes': a flag, give True or False"):
+        robocosim.sweep(SIM2, step_sizes=[1e-4], no_margin="yes", output_dir="unused")

@@ -307,3 +307,11 @@ def test_a_declared_input_left_out_of_the_connections_is_warned_of(fmus, tmp_pat
     with caplog.at_level("WARNING", logger="robocosim"):
         assert run(tmp_path, f) == 0
     assert said in caplog.text
+
+
+def test_an_empty_folder_as_the_scenario_says_what_a_system_folder_holds(tmp_path, capsys):
+    folder = tmp_path / "adir"
+    folder.mkdir()
+    assert main(["run", str(folder)]) == 2
+    assert one_line(capsys) == (f"robocosim: error: {folder}: a folder without "
+                                "SystemStructure.ssd (an SSP system folder holds one)")

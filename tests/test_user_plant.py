@@ -120,7 +120,7 @@ def test_a_users_plant_and_law_are_swept(example, tmp_path):
     assert all(r["stable"] == "" for r in rows)
     head = json.loads((out / "max_stable_step.json").read_text())["configurations"][0]
     assert head["threshold_verdict"] == "not judged" and head["max_stable_step"] is None
-    assert head["limited_by"].startswith("not judged: the run has none of the signals")
+    assert head["limited_by"].startswith("not judged: none of the signals the verdict reads")
 
 
 def test_a_users_plant_and_law_run_from_python(example, tmp_path):

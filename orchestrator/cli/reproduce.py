@@ -13,13 +13,17 @@ def _reproduce(args) -> int:
     from ..outputs.run_folder import claim_study_folder
     from ..studies.reproduce import SCENARIO_DIR, load_cases, reproduce
 
-    load_cases(Path(args.scenarios or SCENARIO_DIR))  # a missing case: said before the lock
+    folder = Path(args.scenarios or SCENARIO_DIR)
+    load_cases(folder)  # a missing case: said before the lock
+    print(f"scenarios  {folder}" + ("" if args.scenarios else
+                                    " (the shipped ones; --scenarios DIR for a copy)"))
     with claim_study_folder(Path(args.output_dir), "reproduction"):  # locked while it runs
         return reproduce(Path(args.output_dir), args.scenarios)
 
 
 REPRODUCE_DESCRIPTION = """\
-Run the five cases of the paper's Section 5 (the scenarios of scenarios/),
+Run the five cases of the paper's Section 5 (the shipped scenarios, or those of
+--scenarios DIR),
 write each run's files, Figures 1-12, and reproduction.md / reproduction.json:
 the paper's claims beside ours, with whether each holds."""
 
@@ -41,5 +45,8 @@ def add_parser(sub, common, command) -> None:
                     help="folder of the runs, figures and reproduction.md/json "
                          "(default out/reproduction)")
     rp.add_argument("--scenarios", type=Path, default=None,
-                    help="folder with the five scenario files (default: scenarios/)")
+                    help="folder with the five scenario files, e.g. the scenarios/ of a "
+                         "`robocosim examples --copy` (default: the shipped scenarios, "
+                         "wherever it runs; a scenarios/ in the current folder is not "
+                         "read unless named)")
     rp.set_defaults(func=_reproduce)

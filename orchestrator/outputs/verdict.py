@@ -118,6 +118,12 @@ def _completed(m: dict) -> tuple[bool, str]:
     return bool(done) and done not in ("False", "false"), str(m.get("stop_reason") or "")
 
 
+#: why the thresholds judge nothing: the metrics they read are the paper's laws' (Section
+#: 5), which a law of one's own need not declare even where it drives voltages
+_NO_THRESHOLD_METRICS = ("the run's metrics have no max_task_error_mm, max_voltage_V or "
+                         "max_current_A, the paper's, which the thresholds read")
+
+
 def judge(m: dict, thresholds: Thresholds = Thresholds()) -> Verdict:
     """The verdict of one run from its metrics (or a study's row); see the module's
     docstring for the order of the rules."""
@@ -154,10 +160,11 @@ def judge(m: dict, thresholds: Thresholds = Thresholds()) -> Verdict:
     if not has_task and not has_currents and m.get("max_voltage_V") in (None, ""):
         if margin is not None:  # any system: a kick that dies out is a stable loop
             return Verdict(True, f"stability margin {_g(margin)} 1/s > 0 (no thresholds "
-                           "apply: the run has no task error, voltages or currents)",
-                           "stability_margin", margin, 0.0)
-        return Verdict(None, "the run has none of the signals the verdict reads (task "
-                       "error, voltages, currents) and no stability margin")
+                           f"apply: {_NO_THRESHOLD_METRICS})", "stability_margin", margin,
+                           0.0)
+        why = margin_error.removeprefix(NOT_APPLICABLE).removeprefix(NOT_MEASURED + ": ")
+        return Verdict(None, f"none of the signals the verdict reads ({_NO_THRESHOLD_METRICS}"
+                       ") and no stability margin" + (f" ({why})" if why else ""))
     met = ", ".join(f"{label} {_g(_number(m[key]))} {unit} <= {limit:g} {unit}"
                     for key, label, unit, limit in thresholds.checks()
                     if _number(m.get(key)) is not None)

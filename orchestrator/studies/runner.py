@@ -83,6 +83,20 @@ def probe_scheduler(address: str, timeout: float) -> None:
                             f"scheduler (a first message of {size} bytes announced)")
 
 
+def _unguarded_script_hint() -> str:
+    """Why workers fail to start from a script: Dask starts each as a new Python process
+    (multiprocessing's spawn), which imports the script that started the study again."""
+    import sys
+
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if not path or "robocosim" in str(path):  # the command line, not a user's script
+        return ""
+    return (f"; {path} calls robocosim.sweep or robocosim.robustness: do it under `if "
+            "__name__ == \"__main__\":` (Dask starts its workers as new Python processes, "
+            "which import the script again)")
+
+
 def make_client(scheduler: str | None = None, workers: int | None = None,
                 timeout: float = 5.0):
     """A Dask client: on `scheduler` (reached, with a worker, within `timeout` seconds, or
@@ -121,9 +135,14 @@ def make_client(scheduler: str | None = None, workers: int | None = None,
     with dask.config.set({"distributed.worker.profile.enabled": False}):
         # no dashboard; the scheduler's HTTP routes on a free port: the default 8787 taken
         # by another cluster (a second sweep) is a "Port 8787 is already in use" warning
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None, memory_limit=0,
-                               scheduler_kwargs={"dashboard_address": ":0"})
+        try:
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                                   threads_per_worker=1, processes=True,
+                                   dashboard_address=None, memory_limit=0,
+                                   scheduler_kwargs={"dashboard_address": ":0"})
+        except Exception as err:  # a worker process that could not start
+            raise ScenarioError(f"the Dask workers did not start ({type(err).__name__}: "
+                                f"{err}){_unguarded_script_hint()}") from None
     client = Client(cluster)
     if not logging.getLogger("robocosim").isEnabledFor(logging.DEBUG):
         from .quiet_workers import QuietWorkerLogs

@@ -95,6 +95,13 @@ class _Source:
     def __init__(self, path: Path):
         self.path, self.tmp = path, None
         if path.is_dir():
+            if not (path / "SystemStructure.ssd").exists():
+                others = sorted(p.name for p in path.glob("*.ssd")) + sorted(
+                    p.name for p in path.glob("*.toml"))
+                raise SystemError_(f"{path}: a folder without SystemStructure.ssd (an SSP "
+                                   "system folder holds one)" + (
+                                       f"; it has {', '.join(others[:4])}: name the file"
+                                       if others else ""))
             path = path / "SystemStructure.ssd"
         if not path.exists():
             raise SystemError_(f"{path}: system file not found")

@@ -101,12 +101,41 @@ class Result:
                 f"columns, stop_reason={self.stop_reason!r})")
 
 
+def _not_from_a_workers_import(what: str) -> None:
+    """A Dask worker starts as a new Python process that imports the user's script again
+    (as ``__mp_main__``); a script without an ``if __name__ == "__main__":`` guard would
+    then run its studies and runs once more in every worker. Such a call, from the
+    script's top level in a worker, ends that process with one line instead (the study's
+    own process then says the workers did not start, and why)."""
+    import sys
+
+    frame = sys._getframe(2)
+    while frame is not None:
+        if frame.f_code.co_name == "<module>" and \
+                frame.f_globals.get("__name__") == "__mp_main__":
+            raise SystemExit(f"robocosim.{what}: called again by a worker process importing "
+                             f"{frame.f_code.co_filename}: put the script's work under `if "
+                             "__name__ == \"__main__\":`")
+        frame = frame.f_back
+
+
 def _number(name: str, value):
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    import numbers
+
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise RobocosimError(f"{name}={value!r}: must be a number")
     return float(value)
+
+
+def _folder(name: str, value):
+    """A folder keyword: a path (str or os.PathLike), else refused (5 is not a folder)."""
+    import os
+
+    if value is not None and not isinstance(value, (str, os.PathLike)):
+        raise RobocosimError(f"{name}={value!r}: must be a path (str or pathlib.Path)")
+    return value
 
 
 def _set_items(values) -> list[str]:
@@ -156,6 +185,7 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
     run's files there too (results.csv, metrics.json, run.json, the plots if ``plots``).
     The verdict is the command's: the thresholds and, unless ``margin=False``
     (``--no-margin``), the stability margin of a completed run."""
+    _not_from_a_workers_import("run")
     from robocosim.orchestrator.cli.run import _add_verdict, _claim_output_dir, prepare_scenario
     from robocosim.orchestrator.core.observers import TimeSeriesRecorder
     from robocosim.orchestrator.outputs.metrics import compute_metrics
@@ -172,7 +202,8 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
         set=_set_items(set), record_every=record_every,
         record=[record] if isinstance(record, str) else list(record or []),
         strict_units=bool(strict_units), format="csv", reference=False,
-        output_dir=None if output_dir is None else str(output_dir), overwrite=overwrite)
+        output_dir=None if _folder("output_dir", output_dir) is None else str(output_dir),
+        overwrite=overwrite)
     if algorithm is not None and not isinstance(algorithm, str):
         raise RobocosimError(f"algorithm={algorithm!r}: must be a name")
     sc = prepare_scenario(args)
@@ -280,7 +311,10 @@ def _argv(command: str, scenario, options: dict) -> list[str]:
         option = action.option_strings[-1]
         if value is None or value is False and action.nargs == 0:
             continue
-        if action.nargs == 0:  # a flag
+        if action.nargs == 0:  # a flag: True or False, not a text that reads as true
+            if not isinstance(value, (bool, np.bool_)):
+                raise RobocosimError(f"robocosim.{command}(): {key}={value!r}: a flag, give "
+                                     "True or False")
             argv.append(option)
         elif isinstance(action, argparse._AppendAction):  # repeatable: NAME=VALUES or items
             items = ([f"{k}={_text(v)}" for k, v in value.items()] if isinstance(value, dict)
@@ -296,9 +330,11 @@ def _argv(command: str, scenario, options: dict) -> list[str]:
 def _study(command: str, scenario, output_dir, options: dict) -> Study:
     from robocosim.orchestrator.cli.main import make_parser
 
+    _not_from_a_workers_import(command)
     if output_dir is None:
         raise RobocosimError(f"robocosim.{command}(): give output_dir (the folder of its "
                              "runs.csv; the same folder resumes the study)")
+    _folder("output_dir", output_dir)
     parser = make_parser()
     argv = _argv(command, scenario, {**options, "output_dir": output_dir})
     said = io.StringIO()
