@@ -233,7 +233,9 @@ def _scenario_problems(sc, system: SystemStructure, variables, original) -> list
     problems = []
     # a component input a connection feeds takes its source's value at initialisation
     # (initial_inputs.py) and at every step: a start value for it would not be used
-    fed = {str(c.end): str(c.start) for c in system.connections if c.end.element is not None}
+    fed = {str(c.end): str(c.start) for c in system.connections
+           if c.end.element is not None and getattr(variables.get(c.end.element, {}).get(
+               c.end.connector), "causality", None) == "input"}  # a parameter: set once
     unused = [f"{k} (fed by {fed[k]})" for k in sc.start_values if k in fed]
     if unused:
         problems.append(f"{where}: start value(s) {', '.join(unused)}: a connection sets "
