@@ -120,6 +120,16 @@ def test_plot_command_writes_a_png_and_refuses_an_unknown_signal(tmp_path, capsy
     err = capsys.readouterr().err.strip()
     assert err.startswith("robocosim: error: no column 'nope'") and "\n" not in err
     assert main(["plot", str(tmp_path / "missing.csv")]) == 2
+    capsys.readouterr()
+    assert main(["plot", str(csv), "x", "--output", str(tmp_path / "x.pdf")]) == 2
+    assert "plot writes a PNG; name it .png" in capsys.readouterr().err
+    assert not (tmp_path / "x.pdf").exists()
+    with pytest.raises(RobocosimError, match=r"x\.svg: the plot is written as a PNG"):
+        r.plot(["x"], path=tmp_path / "x.svg")
+    header_only = tmp_path / "header.csv"
+    header_only.write_text('"time","x"\n')
+    assert main(["plot", str(header_only), "x"]) == 2
+    assert "no rows to plot (a header only" in capsys.readouterr().err
 
 
 def test_readme_python_example_runs(tmp_path, monkeypatch):
@@ -185,5 +195,8 @@ def test_api_keywords_take_numpy_numbers_and_refuse_what_is_not_meant():
     assert r.completed and r.provenance["stop_time_s"] == 0.0625
     with pytest.raises(RobocosimError, match=r"output_dir=5: must be a path"):
         robocosim.run(SIM2, stop_time=0.005, output_dir=5)
+    for key in ("margin", "overwrite", "strict_units", "plots"):  # "no" would be true
+        with pytest.raises(RobocosimError, match=rf"{key}='no': give True or False"):
+            robocosim.run(SIM2, stop_time=0.005, **{key: "no"})
     with pytest.raises(RobocosimError, match=r"no_margin='yes': a flag, give True or False"):
         robocosim.sweep(SIM2, step_sizes=[1e-4], no_margin="yes", output_dir="unused")

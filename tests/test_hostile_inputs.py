@@ -315,3 +315,12 @@ def test_an_empty_folder_as_the_scenario_says_what_a_system_folder_holds(tmp_pat
     assert main(["run", str(folder)]) == 2
     assert one_line(capsys) == (f"robocosim: error: {folder}: a folder without "
                                 "SystemStructure.ssd (an SSP system folder holds one)")
+
+
+def test_rejection_max_change_without_step_rejection_is_refused(fmus, tmp_path, capsys):
+    """Once recorded in run.json and used by nothing (no step is ever rejected)."""
+    f = scenario(tmp_path, lambda t: t.replace("[simulation]",
+                                               "[simulation]\nrejection_max_change = 3.0"))
+    assert run(tmp_path, f) == 2
+    assert "rejection_max_change = 3 is used by step rejection only, which is off" in \
+        one_line(capsys)

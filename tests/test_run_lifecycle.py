@@ -547,5 +547,33 @@ def test_a_stop_signal_while_the_margin_is_measured_leaves_no_margin_and_its_exi
     metrics = _strict_json(out / "metrics.json")
     assert metrics["completed"] is True and metrics["stability_margin"] is None
     assert f"interrupted by {label}" in metrics["margin_error"]
-    assert "no stability margin" in metrics["stability_reason"]
+    # not judged: the thresholds alone do not stand in for a margin cut short
+    assert metrics["stable"] is None and f"interrupted by {label}" in \
+        metrics["stability_reason"]
     assert len(_rows(out / "results.csv")) == 10001  # every row of the run: t = 0 .. 1 s
+
+
+def test_a_stop_signal_with_the_last_step_is_kept_for_the_exit_and_skips_the_margin(
+        fmus, tmp_path):
+    """A Ctrl-C noted as the last step completes leaves the run whole (completed) but is
+    not dropped: no margin is started, metrics.json says why, the verdict is not judged,
+    and the exit code (returned here with the metrics) is the signal's."""
+    from robocosim.orchestrator.cli.run import _add_verdict
+    from robocosim.orchestrator.outputs.metrics import compute_metrics
+    from robocosim.orchestrator.run.execution import run_scenario
+    from robocosim.orchestrator.system.scenario import load_scenario
+
+    sc = load_scenario(SIM2)
+    sc.stop_time = 0.2
+    result = run_scenario(sc)
+    assert result.completed and result.stop_request is None
+    result.stop_request = signal.SIGTERM  # as the run's StopRequests notes it at k == final
+    (tmp_path / "o").mkdir()
+    metrics, signum = _add_verdict(sc, result, tmp_path / "o", compute_metrics(result))
+    assert signum == signal.SIGTERM
+    assert metrics["stability_margin"] is None and metrics["margin_error"] == (
+        "no margin: interrupted by SIGTERM as the run ended, before the stability margin "
+        "was measured")
+    assert metrics["stable"] is None
+    assert _strict_json(tmp_path / "o" / "metrics.json")["margin_error"] == \
+        metrics["margin_error"]

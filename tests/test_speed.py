@@ -332,6 +332,10 @@ def _law_returning(kind):
                 return (u[0], float("nan")), sig
             if kind == "text" and t >= 0.002:  # a user's law returning text
                 return ("12", u[1]), sig
+            if kind == "nan_signal" and t >= 0.002:  # recorded: the metrics would skip it
+                return u, (float("nan"), *sig[1:])
+            if kind == "exit" and t >= 0.002:  # sys.exit in a law: its failure, not ours
+                raise SystemExit(3)
             return u, sig
 
     return Odd
@@ -343,6 +347,8 @@ def _law_returning(kind):
     ("text", "controller 'odd_text' returned commands that are not numbers ('12' of type "
              "str) at t = 0.002 s"),
     ("nan", "controller 'odd_nan' returned non-finite commands"),
+    ("nan_signal", "controller 'odd_nan_signal' returned non-finite signals"),
+    ("exit", "controller 'odd_exit' raised SystemExit: 3 at t = 0.002 s"),
 ])
 def test_a_result_the_c_loop_hands_back_is_judged_as_before(fmus, monkeypatch, kind,
                                                             stop_reason):

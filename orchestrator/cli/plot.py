@@ -23,6 +23,11 @@ def read_results(path: Path):
         raise RobocosimError(f"{path}: plot takes a results.csv or results.npz")
     from fmpy.util import read_csv
 
+    with open(path, "rb") as f:
+        lines = f.read(1 << 16).count(b"\n")
+    if lines < 2 and path.stat().st_size < (1 << 16):  # a header only (a run killed early)
+        raise RobocosimError(f"{path}: no rows to plot (a header only: the run recorded "
+                             "none)")
     try:
         r = read_csv(str(path))
     except (ValueError, IndexError) as err:
@@ -35,6 +40,8 @@ def read_results(path: Path):
 def command(args) -> int:
     from ..outputs.plots import plot_columns
 
+    if args.output is not None and args.output.suffix.lower() != ".png":
+        raise RobocosimError(f"--output {args.output}: plot writes a PNG; name it .png")
     results = read_results(args.results)
     out = args.output or args.results.with_name(
         args.results.stem + ("-" + "-".join(args.signals) if args.signals else "") + ".png")

@@ -216,11 +216,9 @@ def _run_in(args, scenario, out: Path) -> int:
     metrics, signum = _add_verdict(scenario, result, out, metrics, margin=not args.no_margin)
     print_summary(result, metrics, writer.files)
     if signum is not None:  # the run is whole; its margin was not measured
-        from ..common.interrupts import NAMES
-
-        print(f"robocosim: interrupted by {NAMES.get(signum, signum)} while the stability "
-              f"margin was measured: the run's files in {out} are whole, metrics.json has "
-              "no margin", file=sys.stderr)
+        why = str(metrics.get("margin_error", "")).removeprefix("no margin: ")
+        print(f"robocosim: {why}: the run's files in {out} are whole, metrics.json has no "
+              "margin", file=sys.stderr)
         return 128 + int(signum)
     if not result.completed:
         kept = (f"metrics.json covers the run up to t = {result.stop_time_reached:.6g} s"
@@ -243,10 +241,18 @@ def _add_verdict(scenario, result, out, metrics, margin=True):
     from ..common.jsonio import write_json
     from ..outputs.verdict import judge
 
-    signum = None
+    # a stop request that came with the last step: the run is whole, the margin not begun
+    signum = getattr(result, "stop_request", None) if result.completed else None
     if not margin:
         metrics.update(stability_margin=None, margin_at=None,
                        margin_error="no margin: --no-margin")
+    elif result.completed and signum is not None:
+        from ..common.interrupts import NAMES
+
+        metrics.update(stability_margin=None, margin_at=None,
+                       margin_error=f"no margin: interrupted by {NAMES.get(signum, signum)} "
+                                    "as the run ended, before the stability margin was "
+                                    "measured")
     elif result.completed:
         from ..common.interrupts import StopRequests
         from ..studies.margin import MarginInterrupted
@@ -260,7 +266,8 @@ def _add_verdict(scenario, result, out, metrics, margin=True):
                 metrics.update(margin_of_run(scenario, stop))
             except MarginInterrupted as err:  # no margin from the windows done so far
                 metrics.update(stability_margin=None, margin_at=None,
-                               margin_error=f"no margin: {err} while it was measured")
+                               margin_error=f"no margin: {err} while the stability margin "
+                                            "was measured")
         signum = stop.signum
     verdict = judge(metrics)
     metrics.update(verdict.as_dict())

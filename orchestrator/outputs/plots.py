@@ -190,6 +190,8 @@ def plot_columns(r: np.ndarray, names=None, path=None, ax=None, title: str = "")
 
     columns = [n for n in r.dtype.names if n != "time"]
     names = list(columns if names is None else [names] if isinstance(names, str) else names)
+    if path is not None and Path(path).suffix.lower() != ".png":  # never PNG bytes in a .pdf
+        raise RobocosimError(f"{path}: the plot is written as a PNG; name it .png")
     missing = [n for n in names if n not in r.dtype.names]
     if missing or not names:
         raise RobocosimError(f"no column {', '.join(repr(n) for n in missing)} in the "

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 NOT_APPLICABLE = "not applicable: "
 #: a margin_error that says no margin was measured at all (not asked for, too short)
 NOT_MEASURED = "no margin"
+#: a margin a stop request cut short (Ctrl-C, SIGTERM): no verdict, not the thresholds'
+INTERRUPTED = NOT_MEASURED + ": interrupted"
 
 
 def _positive_finite(value: float, option: str) -> None:
@@ -152,6 +154,10 @@ def judge(m: dict, thresholds: Thresholds = Thresholds()) -> Verdict:
             where = f" at t = {at:.4g} s" if at is not None else ""
             return Verdict(False, f"stability margin {_g(margin)} 1/s <= 0{where} (a kick "
                            "grows)", "stability_margin", margin, 0.0)
+    elif margin_error.startswith(INTERRUPTED):  # neither measured nor inapplicable
+        return Verdict(None, f"{margin_error.removeprefix(NOT_MEASURED + ': ')}: the "
+                       "thresholds alone do not judge a run whose margin applies (rerun it, "
+                       "or with --no-margin)", "stability_margin")
     elif margin_error and not margin_error.startswith((NOT_APPLICABLE, NOT_MEASURED)):
         return Verdict(False, f"no stability margin: {margin_error}", "stability_margin")
     if has_currents and late in (None, ""):

@@ -53,6 +53,9 @@ class RunResult:
     #: every start value set, typed (SSD bindings, initial state, the scenario's)
     start_values: dict = field(default_factory=dict)
     results_file: Path | None = None  # results.csv, when the run streamed it
+    #: a Ctrl-C or SIGTERM noted during the run, also one that came with its last step
+    #: (the run complete: what follows it, the margin, is not started)
+    stop_request: int | None = None
     interrupted: int | None = None  # the signal that stopped the run (SIGINT, SIGTERM)
     stepper: str = "python"  # the stepper used: "native" or "python"
     components: dict = field(default_factory=dict)  # instance -> FMU file (after [replace])
@@ -483,7 +486,7 @@ class Execution:
                             obs.to_native()
                         try:
                             k, status, payload = fast[0](fast[1], k, k_end)
-                        except Exception as err:
+                        except (Exception, SystemExit) as err:
                             k = call.k0
                             t = t0 + k * h
                             raise SimulationError(
@@ -510,7 +513,7 @@ class Execution:
                             u, sig = result
                         else:
                             u, sig = control(t, read())
-                    except Exception as err:
+                    except (Exception, SystemExit) as err:  # a law's sys.exit: its failure
                         raise SimulationError(f"controller '{controller.name}' raised "
                                               f"{type(err).__name__}: {err} at t = {t:.10g} s"
                                               ) from err
@@ -519,6 +522,10 @@ class Execution:
                             raise SimulationError(
                                 f"controller '{controller.name}' returned non-finite "
                                 f"commands {tuple(u)} at t = {t:.10g} s")
+                        if not isfinite(sum(sig)) and not all(map(isfinite, sig)):
+                            raise SimulationError(  # recorded: the metrics would skip them
+                                f"controller '{controller.name}' returned non-finite "
+                                f"signals {tuple(sig)} at t = {t:.10g} s")
                         commands[:n_u] = u  # ctypes refuses another length or type
                         signals[:n_sig] = sig
                     except (TypeError, ValueError):
@@ -593,6 +600,7 @@ class Execution:
             initial_state=self.initial_state,
             rejected_steps=getattr(self.algorithm, "rejected", 0), results_file=results_file,
             interrupted=stop.signum if reason.startswith("interrupted") else None,
+            stop_request=stop.signum,
             stepper="native" if native is not None else "python",
             components={n: str(p) for n, p in self.system.components.items()},
             start_values=dict(getattr(self, "applied_start_values", {})),

@@ -206,7 +206,7 @@ class CosimLoop:
                 y, self.kick = tuple(v + dv for v, dv in zip(y, self.kick)), None
             try:
                 u, sig = c.step(t, y)
-            except Exception as err:
+            except (Exception, SystemExit) as err:
                 raise SimulationError(f"controller '{c.name}' raised {type(err).__name__}: "
                                       f"{err} at t = {t:.10g} s") from err
             if not all(map(math.isfinite, u)):

@@ -280,6 +280,10 @@ class Scenario:
         if not self.rejection_max_change > 0:  # NaN too: it would switch rejection off
             raise ScenarioError(f"{where}: rejection_max_change = {self.rejection_max_change} "
                                 "must be > 0 (inf: reject on non-finite outputs only)")
+        if self.rejection_max_change != float("inf") and not self.step_rejection:
+            raise ScenarioError(f"{where}: rejection_max_change = {self.rejection_max_change:g} "
+                                "is used by step rejection only, which is off: set "
+                                "step_rejection = true, or remove the key")
         if self.implicit:
             from ..core.implicit import check_options
 

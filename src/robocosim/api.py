@@ -129,6 +129,13 @@ def _number(name: str, value):
     return float(value)
 
 
+def _flag(name: str, value) -> bool:
+    """A yes/no keyword: True or False only ("no" would be true, as any text)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise RobocosimError(f"{name}={value!r}: give True or False")
+    return bool(value)
+
+
 def _folder(name: str, value):
     """A folder keyword: a path (str or os.PathLike), else refused (5 is not a folder)."""
     import os
@@ -186,6 +193,9 @@ def run(scenario, *, step_size=None, stop_time=None, algorithm=None, controller_
     The verdict is the command's: the thresholds and, unless ``margin=False``
     (``--no-margin``), the stability margin of a completed run."""
     _not_from_a_workers_import("run")
+    strict_units, overwrite, plots, margin = (
+        _flag(n, v) for n, v in (("strict_units", strict_units), ("overwrite", overwrite),
+                                 ("plots", plots), ("margin", margin)))
     from robocosim.orchestrator.cli.run import _add_verdict, _claim_output_dir, prepare_scenario
     from robocosim.orchestrator.core.observers import TimeSeriesRecorder
     from robocosim.orchestrator.outputs.metrics import compute_metrics

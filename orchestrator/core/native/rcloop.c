@@ -8,7 +8,7 @@
  * stepper runs to the next sample. The arithmetic is the Python loop's, operation for
  * operation (compile with -ffp-contract=off). Anything else goes back to the Python loop,
  * which then handles point k itself: a stop request, a controller result that is not two
- * sequences of finite floats of the right lengths (handed back as is, the controller is
+ * sequences of finite floats of the right lengths (commands and signals both) (handed back as is, the controller is
  * not called again), an exception (k left in call->k0), a failing FMU call.
  *
  * The energy meter (energy.py's EnergyMeter.exchange, operation for operation) runs here
@@ -172,7 +172,8 @@ static PyObject *run(PyObject *self, PyObject *args) {
                 }
                 items = PySequence_Fast_ITEMS(sig);
                 for (long j = 0; j < n_sig && clean; j++)
-                    if (!PyFloat_CheckExact(items[j])) clean = 0;
+                    if (!PyFloat_CheckExact(items[j]) || !isfinite(PyFloat_AS_DOUBLE(items[j])))
+                        clean = 0;  /* a NaN signal is recorded: the metrics read it */
             }
             if (!clean) { /* the Python loop checks it and says what is wrong */
                 PyObject *out = Py_BuildValue("(liO)", k, 2, res);
