@@ -36,12 +36,16 @@ def _from_file(file: Path, where: str):
     spec = importlib.util.spec_from_file_location(key, file)
     module = importlib.util.module_from_spec(spec)
     sys.modules[key] = module
+    folder = str(file.resolve().parent)  # its imports find the modules beside it, as a
+    sys.path.insert(0, folder)           # script's do (while it loads)
     try:
         spec.loader.exec_module(module)
     except Exception as err:
         del sys.modules[key]
         raise ValueError(f"controller {where!r}: {file} fails to load: "
                          f"{type(err).__name__}: {err}") from None
+    finally:
+        sys.path.remove(folder)
     return module
 
 

@@ -205,3 +205,12 @@ def test_a_folder_without_results_gets_no_report(tmp_path, capsys, content):
     assert err.startswith(f"robocosim: error: {folder}: ")
     assert "an empty folder" in err if not content else "holds no results" in err
     assert not (folder / "report.html").exists()
+
+
+@pytest.mark.parametrize("text", ['{"completed": tru', "[1, 2]"])
+def test_a_malformed_metrics_json_is_said_malformed_not_missing(tmp_path, text):
+    (tmp_path / "metrics.json").write_text(text)
+    assert main(["report", str(tmp_path)]) == 0
+    page = (tmp_path / "report.html").read_text()
+    assert "metrics.json is not a JSON object (malformed or cut short)" in page
+    assert "no metrics.json" not in page

@@ -134,3 +134,22 @@ def test_a_users_plant_and_law_run_from_python(example, tmp_path):
     for name in ("q", "u"):  # results.csv holds 16 significant digits (fmpy's %.16g)
         assert len(result[name]) == len(cli[name])
         assert np.allclose(result[name], cli[name], rtol=1e-15, atol=1e-300), name
+
+
+def test_a_users_law_file_imports_a_module_beside_it(example, tmp_path):
+    """As a script would: the law's folder is on sys.path while it loads (else the run
+    is refused: `my_law.py fails to load: ModuleNotFoundError: No module named 'gains'`)."""
+    folder = tmp_path / "laws"
+    folder.mkdir()
+    (folder / "gains.py").write_text("KP = 25.0\n")
+    (folder / "my_law.py").write_text(
+        "import sys\nsys.path.insert(0, %r)\nfrom pendulum_law import PendulumLaw\n"
+        "sys.path.pop(0)\nfrom gains import KP\n\n\nclass MyLaw(PendulumLaw):\n"
+        "    name = 'my_law'\n" % str(example))
+    scenario = tmp_path / "p.toml"
+    scenario.write_text((example / "pendulum.toml").read_text()
+                        .replace('system = "SystemStructure.ssd"',
+                                 f'system = "{(example / "SystemStructure.ssd").as_posix()}"')
+                        .replace("pendulum_law.py:PendulumLaw", "laws/my_law.py:MyLaw"))
+    assert main(["run", str(scenario), "--stop-time", "0.05", "--no-plots",
+                 "--output-dir", str(tmp_path / "x")]) == 0

@@ -172,7 +172,7 @@ def plan_from_args(args):
     _check_measurable(plan, scenario)
     notes = check_combinations(plan, scenario)
     stop = scenario.stop_time if plan.stop_time is None else plan.stop_time
-    if STABLE in plan.criteria and stop - scenario.start_time <= 0.05:
+    if STABLE in plan.criteria and stop - scenario.start_time < 0.05:  # the metric: t >= 50 ms
         notes.append(f"runs of {stop - scenario.start_time:g} s: the verdict judges a run "
                      "with motor currents after the first 50 ms, so none of those meets "
                      "the criterion 'stable' (a longer --stop-time, or "
@@ -195,7 +195,7 @@ def _check_measurable(plan, scenario) -> None:
     from ..outputs.metrics import CURRENT_SETTLING_S
 
     stop = scenario.stop_time if plan.stop_time is None else plan.stop_time
-    if stop - scenario.start_time > CURRENT_SETTLING_S:
+    if stop - scenario.start_time >= CURRENT_SETTLING_S:  # measured from t = 50 ms on
         return
     for c in plan.criteria:
         if c.metric == "max_current_error_after_50ms_A":

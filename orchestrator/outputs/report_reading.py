@@ -75,8 +75,10 @@ def summary_rows(folder: Path, kind: str, read_json, read_csv):
     """(header, rows, note) of the folder's summary table."""
     if kind == "run" or (folder / "metrics.json").exists() and kind == "output folder":
         m = read_json(folder / "metrics.json")
-        if not isinstance(m, dict):
-            return [], [], "no metrics.json"
+        if not isinstance(m, dict):  # absent, or a file that is not a JSON object
+            return [], [], ("metrics.json is not a JSON object (malformed or cut short): no "
+                            "summary" if (folder / "metrics.json").is_file()
+                            else "no metrics.json")
         word, reason = _verdict(m)
         rows = [["verdict", word.upper() if word == "unstable" else word], ["why", reason]]
         rows += [[label, m[k]] for k, label in RUN_KEYS if m.get(k) is not None]

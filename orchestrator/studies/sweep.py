@@ -376,7 +376,7 @@ def prepare(plan: SweepPlan, output_dir: Path, bisect_tol: float | None = 0.1,
     scenario = load_scenario(plan.scenario)
     notes = check_plan(plan, scenario)
     stop = plan.stop_time if plan.stop_time is not None else scenario.stop_time
-    if stop is not None and stop - scenario.start_time <= 0.05:
+    if stop is not None and stop - scenario.start_time < 0.05:  # as the metric: t >= 50 ms
         notes.append(f"runs of {stop - scenario.start_time:g} s: the thresholds judge a run "
                      "with currents by its current error after the first 50 ms, so none is "
                      "judged stable by them (the column `stable`)")
