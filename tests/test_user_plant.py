@@ -143,9 +143,10 @@ def test_a_users_law_file_imports_a_module_beside_it(example, tmp_path):
     folder.mkdir()
     (folder / "gains.py").write_text("KP = 25.0\n")
     (folder / "my_law.py").write_text(
-        "import sys\nsys.path.insert(0, %r)\nfrom pendulum_law import PendulumLaw\n"
+        f"import sys\nsys.path.insert(0, {str(example)!r})\n"
+        "from pendulum_law import PendulumLaw\n"
         "sys.path.pop(0)\nfrom gains import KP\n\n\nclass MyLaw(PendulumLaw):\n"
-        "    name = 'my_law'\n" % str(example))
+        "    name = 'my_law'\n")
     scenario = tmp_path / "p.toml"
     scenario.write_text((example / "pendulum.toml").read_text()
                         .replace('system = "SystemStructure.ssd"',
