@@ -324,3 +324,21 @@ def test_rejection_max_change_without_step_rejection_is_refused(fmus, tmp_path, 
     assert run(tmp_path, f) == 2
     assert "rejection_max_change = 3 is used by step rejection only, which is off" in \
         one_line(capsys)
+
+
+def test_check_finds_what_only_the_runs_set_up_refuses(fmus, tmp_path, capsys):
+    """A power bond over a deleted connection: `run` refuses it when it sets the run up;
+    `check` said 0 problems. It now sets the run up too (and undoes it)."""
+    ssd = (SCENARIOS / "systems" / "motor_arm" / "SystemStructure.ssd").read_text()
+    ssd = ssd.replace("../../../fmus/build/", f"{ROOT / 'fmus' / 'build'}/")
+    line = '<ssd:Connection startElement="arm" startConnector="qd2" endElement="motor" ' \
+           'endConnector="qd2"/>'
+    (tmp_path / "SystemStructure.ssd").write_text(ssd.replace(line, ""))
+    f = scenario(tmp_path, lambda t: t.replace(
+        f'system = "{SCENARIOS / "systems" / "motor_arm"}"', f'system = "{tmp_path}"'))
+    assert main(["check", str(f)]) == 1
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[-1] == "1 problem(s)"
+    assert "arm.qd2 is connected to no input of 'motor'" in out[-2]
+    assert run(tmp_path, f) == 2
+    assert "arm.qd2 is connected to no input of 'motor'" in capsys.readouterr().err

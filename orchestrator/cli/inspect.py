@@ -41,8 +41,33 @@ def _check(args) -> int:
     system = read_system(scenario.system)
     fit = fit_system(system, scenario.replace, scenario.ports, scenario)
     report, problems = compatibility_report(scenario, system, fit)
+    if not problems:  # what only the run's set-up finds: its refusal is check's problem
+        why = _set_up_problem(scenario, fit)
+        if why is not None:
+            problems = [why]
+            report = report.rsplit("\n", 1)[0] + f"\nproblem: {why}\n1 problem(s)"
     print(report)
     return min(len(problems), 125)
+
+
+def _set_up_problem(scenario, fit) -> str | None:
+    """The run's own set-up, up to its first step, then undone (the FMUs instantiated and
+    initialised, the controller made, the power bonds, the plant's quantities and the
+    path checked): why a run would refuse the scenario, or None. `check` then says no
+    less than `run` does (a power bond over a deleted connection, a component renamed)."""
+    from ..common.errors import RobocosimError
+    from ..run.execution import Execution
+
+    ex = None
+    try:
+        ex = Execution(scenario, (), logging_on=False, stepper="python", fit=fit)
+        ex._set_up(ex._count_steps())
+    except RobocosimError as err:
+        return str(err)
+    finally:
+        if ex is not None:
+            ex._free()
+    return None
 
 
 def add_parser(sub, common, command) -> None:
