@@ -154,3 +154,30 @@ def test_a_users_law_file_imports_a_module_beside_it(example, tmp_path):
                         .replace("pendulum_law.py:PendulumLaw", "laws/my_law.py:MyLaw"))
     assert main(["run", str(scenario), "--stop-time", "0.05", "--no-plots",
                  "--output-dir", str(tmp_path / "x")]) == 0
+
+
+def test_a_users_law_that_hangs_is_named_not_the_fmu_before_it(example, tmp_path):
+    """A law stuck in its step: the supervisor's timeout names the controller (it named
+    the FMU call before the sample, `pendulum: fmi2GetReal`)."""
+    import subprocess
+    import sys
+
+    (tmp_path / "slow_law.py").write_text(
+        f"import sys, time\nsys.path.insert(0, {str(example)!r})\n"
+        "from pendulum_law import PendulumLaw\n\n\nclass SlowLaw(PendulumLaw):\n"
+        "    name = 'slow_law'\n\n    def step(self, t, y):\n"
+        "        if t >= 0.05:\n            time.sleep(30)\n"
+        "        return super().step(t, y)\n")
+    scenario = tmp_path / "p.toml"
+    scenario.write_text((example / "pendulum.toml").read_text()
+                        .replace('system = "SystemStructure.ssd"',
+                                 f'system = "{(example / "SystemStructure.ssd").as_posix()}"')
+                        .replace("pendulum_law.py:PendulumLaw", "slow_law.py:SlowLaw"))
+    done = subprocess.run([sys.executable, "-m", "robocosim", "run", str(scenario),
+                           "--stop-time", "0.2", "--no-plots", "--step-timeout", "1",
+                           "--output-dir", str(tmp_path / "x")],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert "controller 'slow_law': its step (Python code) at t = 0.05 s" in last, last
+    assert "made no progress for 1 s" in last and "fmi2" not in last, last

@@ -88,6 +88,31 @@ def phase(text: str) -> None:
         SHARED[8:16] = (0).to_bytes(4, "little") + (-2).to_bytes(4, "little", signed=True)
 
 
+def marked_controller(step, name: str):
+    """The controller's step, noting while it runs that the controller (not an FMU) is
+    what the run waits on, and the sample's time: a law that hangs is then named, not the
+    FMU call before it. Three stores a sample, and only in a supervised child."""
+    if SHARED is None:
+        return step
+    shared = SHARED
+    inside = f"controller '{name}': its step (Python code)".encode(
+        "utf-8", "backslashreplace")[:_PHASE.stop - _PHASE.start - 1] + b"\0"
+    at, end = _PHASE.start, _PHASE.start + len(inside)
+    mark = struct.Struct("<id").pack_into  # status -2 (no FMU call in progress), t
+    phase_then = []  # the stepping loop's phase, read at the first sample
+
+    def control(t, y):
+        if not phase_then:
+            phase_then.append(shared[at:end])
+        mark(shared, 12, -2, t)
+        shared[at:end] = inside
+        result = step(t, y)
+        shared[at:end] = phase_then[0]
+        return result
+
+    return control
+
+
 def native_failure(cls, port_names):
     """The native stepper's failure record: in the shared memory when supervised."""
     if SHARED is None:

@@ -423,7 +423,8 @@ class Execution:
             decimation=self.scenario.controller_decimation(), n_meas=len(sources),
             meas_convert=int(not all(f == 1.0 and o == 0.0 for _, _, f, o in sources)),
             n_u=len(c.outputs), n_sig=len(c.signals), n_targets=len(targets),
-            release_gil=int(not native.holds_gil), control=c.step, stop=self.stop_requests,
+            release_gil=int(not native.holds_gil),
+            control=call_marker.marked_controller(c.step, c.name), stop=self.stop_requests,
             **(meter or {"meter_n": 0}),
             after=(None if not per_step else per_step[0].step_complete if len(per_step) == 1
                    else lambda k, t: [o.step_complete(k, t) for o in per_step]))
@@ -442,7 +443,7 @@ class Execution:
         controller, read, write = self.controller, None, None
         if controller is not None:
             read, write = self.read_measurements, self.write_commands
-            control = controller.step
+            control = call_marker.marked_controller(controller.step, controller.name)
             n_u, n_sig = len(controller.outputs), len(controller.signals)
             commands, signals = self._commands_c, self._signals_c
         # the observers to call at every point: a recorder the native stepper fills is

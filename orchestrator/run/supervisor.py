@@ -445,6 +445,9 @@ def _where(found: dict, shared) -> str:
         return f"{found['instance']}: {found['call']} at t = {found['t']:.10g} s"
     if phase.startswith("stepping"):
         return f"the {phase} after t = {t:.10g} s"
+    if phase.startswith("controller "):  # call_marker.marked_controller: a law's sample
+        sample = struct.unpack_from("<d", shared, 16)[0]  # its time, noted with the phase
+        return f"{phase} at t = {sample:.10g} s"
     return phase
 
 
