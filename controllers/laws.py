@@ -77,9 +77,21 @@ class PaperLaw(DiscreteController):
                                minimum=0, strict=True, allow_inf=True),
     }
 
+    #: parameter -> [(switch, the switch's values under which the parameter is not used)]:
+    #: a value given for an ingredient switched off would change nothing, so it is
+    #: refused by name (the eps_* boundary layers: no layer in the discontinuous form)
+    UNUSED_WHEN = {"nu": [("robust_form", ("discontinuous", "boundary"))],
+                   **{f"eps_{k}": [("robust_form", ("discontinuous",))] for k in "nm"}}
+
     def __init__(self, dt: float, plant: dict | None = None, **params):
         super().__init__(dt, plant)
         self.params = p = check_parameters(self.name, self.PARAMETERS, params)
+        for name, rules in self.UNUSED_WHEN.items():
+            for switch, off in rules:
+                if name in params and name in self.PARAMETERS and p[switch] in off:
+                    raise ValueError(f"controller '{self.name}' parameter {name} is not "
+                                     f"used with {switch} = {p[switch]!r}: it would change "
+                                     "nothing")
         for key in sorted(k for k in p if k.startswith("eps_")):
             if p[key] == 0.0 and p["robust_form"] != "discontinuous":
                 raise ValueError(f"controller '{self.name}' parameter {key} = 0 with "
@@ -219,6 +231,9 @@ class VoltageLaw(PaperLaw):
     }
     outputs = VOLTAGE
     signals = REFERENCE_SIGNALS + CURRENT_SIGNALS
+    UNUSED_WHEN = {**PaperLaw.UNUSED_WHEN,  # robust = false: no tau_n at all (Fig. 8)
+                   "delta_n": [("robust", (False,))],
+                   "eps_n": [*PaperLaw.UNUSED_WHEN["eps_n"], ("robust", (False,))]}
 
     def __init__(self, dt: float, **params):
         super().__init__(dt, **params)
@@ -371,6 +386,8 @@ class TorqueTaskSpaceLaw(PaperLaw):
     inputs = JOINT + TASK
     outputs = TORQUE
     signals = REFERENCE_SIGNALS
+    UNUSED_WHEN = {**PaperLaw.UNUSED_WHEN, "delta_n": [("robust", (False,))],
+                   "eps_n": [*PaperLaw.UNUSED_WHEN["eps_n"], ("robust", (False,))]}
 
     def __init__(self, dt: float, **params):
         super().__init__(dt, **params)

@@ -94,16 +94,13 @@ class TaskSpaceSampledLaw(TaskSpaceVoltageLaw):
 
     #: parameter -> (the setting under which it is unused, its value there): a value given
     #: for an ingredient switched off would change nothing, so it is refused by name
-    UNUSED_WHEN = {"lambda": ("sliding", "discrete"), "observer_bandwidth": ("observer", False),
-                   "current_bandwidth": ("current_loop", "backward")}
+    UNUSED_WHEN = {**TaskSpaceVoltageLaw.UNUSED_WHEN, "lambda": [("sliding", ("discrete",))],
+                   "observer_bandwidth": [("observer", (False,))],
+                   "current_bandwidth": [("current_loop", ("backward",))]}
 
     def __init__(self, dt: float, **params):
-        super().__init__(dt, **params)
+        super().__init__(dt, **params)  # refuses a parameter UNUSED_WHEN says is unused
         p, h = self.params, self.dt
-        for name, (switch, off) in self.UNUSED_WHEN.items():
-            if name in params and p[switch] == off:
-                raise ValueError(f"parameter {name} is not used with {switch} = {off!r} "
-                                 f"(task_space_sampled): it would change nothing")
         self.current_loop, self.sliding = p["current_loop"], p["sliding"]
         self.sigma = math.exp(-p["current_bandwidth"] * h)  # 0 for inf: deadbeat
         self.rho = math.exp(-p["velocity_bandwidth"] * h)

@@ -210,3 +210,26 @@ def test_a_parameter_of_an_ingredient_switched_off_is_refused(given, switch):
     with pytest.raises(ValueError, match=f"parameter {next(iter(given))} is not used"):
         make_controller("task_space_sampled", 1e-3, {**given, **switch})
     make_controller("task_space_sampled", 1e-3, switch)  # the switch alone is fine
+
+
+@pytest.mark.parametrize("law, given, switch", [
+    ("task_space", {"nu": 0.5}, {}),  # the default form is "boundary"
+    ("task_space", {"eps_n": 0.9}, {"robust_form": "discontinuous"}),
+    ("task_space", {"eps_m": 0.4}, {"robust_form": "discontinuous"}),
+    ("task_space", {"delta_n": 9.0}, {"robust": False}),
+    ("task_space", {"eps_n": 0.9}, {"robust": False}),
+    ("joint_space", {"delta_n": 9.0}, {"robust": False}),
+    ("torque_task_space", {"eps_n": 0.9}, {"robust": False}),
+    ("task_space_sampled", {"nu": 0.5}, {})])
+def test_a_paper_laws_parameter_that_its_settings_leave_unused_is_refused(law, given,
+                                                                          switch):
+    """Found by a trial: each was accepted and the results were byte-identical to the run
+    without it. The settings alone are fine; so is the parameter where it is used."""
+    from robocosim.controllers import make_controller
+
+    name = next(iter(given))
+    with pytest.raises(ValueError, match=f"parameter {name} is not used with"):
+        make_controller(law, 1e-4, {**given, **switch})
+    make_controller(law, 1e-4, switch)
+    used = {"nu": {"robust_form": "eq31"}, "eps_n": {}, "eps_m": {}, "delta_n": {}}[name]
+    make_controller(law, 1e-4, {**given, **used})
