@@ -51,6 +51,10 @@ class DiscreteController:
     PLANT: dict = {}
     #: its figures of merit (controllers.metrics.Metric), computed into metrics.json
     METRICS: tuple = ()
+    #: connector -> the unit it reads or commands it in (robocosim's unit names: rad, A,
+    #: V, ...); a system connector the SSD declares in another unit is refused (its
+    #: values would pass unconverted). Empty: not checked
+    UNITS: dict = {}
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

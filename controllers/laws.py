@@ -28,6 +28,11 @@ from .params import Bool, Choice, Float, Pair, check_parameters
 from .robust import FORMS, robust_term
 
 # measurement names (system output connectors) and command names (system inputs)
+#: the units the paper's laws read and command their connectors in (an SSD that declares
+#: another unit for one is refused: the values would pass unconverted)
+UNITS = {"q1": "rad", "q2": "rad", "qd1": "rad/s", "qd2": "rad/s", "x": "m", "y": "m",
+         "vx": "m/s", "vy": "m/s", "i1": "A", "i2": "A", "u1": "V", "u2": "V",
+         "tau1": "N.m", "tau2": "N.m"}
 JOINT = ("q1", "q2", "qd1", "qd2")
 TASK = ("x", "y", "vx", "vy")
 CURRENT = ("i1", "i2")
@@ -58,6 +63,7 @@ class PaperLaw(DiscreteController):
     PLANT = {"link_lengths": PlantNeed("the true arm's link lengths l1, l2 (eq. 47)", 2, "m",
                                        ("arm.l1", "arm.l2"), positive=True)}
     METRICS = PAPER_METRICS  # Section 5's figures of merit (controllers/metrics.py)
+    UNITS = UNITS  # what its inputs and outputs are in (the SSD's connectors must agree)
 
     #: parameter -> declared type and default (controllers/params.py); subclasses extend it
     PARAMETERS = {

@@ -342,3 +342,25 @@ def test_check_finds_what_only_the_runs_set_up_refuses(fmus, tmp_path, capsys):
     assert "arm.qd2 is connected to no input of 'motor'" in out[-2]
     assert run(tmp_path, f) == 2
     assert "arm.qd2 is connected to no input of 'motor'" in capsys.readouterr().err
+
+
+def test_a_system_connector_in_another_unit_than_the_controller_uses_is_refused(
+        fmus, tmp_path, capsys):
+    """u1 declared in mV (defined, factor 0.001): the law's volts reached the motor
+    divided by 1000 and the run was silently UNSTABLE. Now refused by check and run."""
+    ssd = (SCENARIOS / "systems" / "motor_arm" / "SystemStructure.ssd").read_text()
+    ssd = ssd.replace("../../../fmus/build/", f"{ROOT / 'fmus' / 'build'}/")
+    line = '<ssd:Connector name="u1" kind="input"><ssc:Real unit="V"/></ssd:Connector>'
+    assert ssd.count(line) == 2  # the system's and the motor's
+    ssd = ssd.replace(line, line.replace('"V"', '"mV"'), 1).replace(
+        "</ssd:Units>", '<ssc:Unit name="mV"><ssc:BaseUnit kg="1" m="2" s="-3" A="-1" '
+                        'factor="0.001"/></ssc:Unit></ssd:Units>')
+    (tmp_path / "SystemStructure.ssd").write_text(ssd)
+    f = scenario(tmp_path, lambda t: t.replace(
+        f'system = "{SCENARIOS / "systems" / "motor_arm"}"', f'system = "{tmp_path}"'))
+    said = ("system connector u1 is declared in 'mV' and controller 'task_space' commands "
+            "it in 'V': its values would pass unconverted (1 mV = 0.001 V)")
+    assert main(["check", str(f)]) >= 1
+    assert said in capsys.readouterr().out
+    assert run(tmp_path, f) == 2
+    assert said in capsys.readouterr().err

@@ -207,6 +207,32 @@ def fit_system(system: SystemStructure, replace: dict, ports: dict, scenario=Non
     return fit
 
 
+def _controller_unit_problems(ctl, name, system: SystemStructure, where) -> list[str]:
+    """A Python controller reads and drives system connectors as plain numbers in the
+    units it declares (`UNITS`: the paper's laws, rad, A, V, ...). A connector the SSD
+    declares in another unit (u1 in mV) would reach it unconverted: refused, naming both."""
+    units = getattr(ctl, "UNITS", None) or {}
+    defs = {**known_units(), **(system.units or {})}
+    problems = []
+    for connector in (*ctl.inputs, *ctl.outputs):
+        ours, declared = units.get(connector), system.connector_units.get((None, connector))
+        if ours is None or declared is None or ours == declared:
+            continue
+        what = "reads" if connector in ctl.inputs else "commands"
+        head = (f"{where}: system connector {connector} is declared in '{declared}' and "
+                f"controller '{name}' {what} it in '{ours}'")
+        try:
+            conv = conversion(declared, defs.get(declared), ours, defs.get(ours), head)
+        except RobocosimError as err:
+            problems.append(str(err))
+            continue
+        if not conv.identity:
+            problems.append(f"{head}: its values would pass unconverted (1 {declared} = "
+                            f"{conv.factor:g} {ours}); declare '{ours}' on the connector (the "
+                            "SSD's connections convert to the FMUs' units)")
+    return problems
+
+
 def _unfed_inputs(system: SystemStructure, variables, bindings, start_values) -> list[str]:
     """A component input the SSD declares as a connector, that no connection feeds and no
     value sets, keeps its FMU's start value for the whole run: allowed, but most often a
@@ -261,6 +287,7 @@ def _scenario_problems(sc, system: SystemStructure, variables, original) -> list
                                 f"connector(s) {', '.join(missing)}, which "
                                 f"{system.where or system.path} does not have connected (it "
                                 f"has: {', '.join(have) or 'none'})")
+        problems += _controller_unit_problems(ctl, sc.controller, system, where)
         overwritten = [k for k in sc.start_values if k in ctl.outputs]
         if overwritten:
             problems.append(f"{where}: start value(s) {', '.join(overwritten)}: the controller "
