@@ -74,7 +74,7 @@ def test_command_line_values_are_honoured_exactly_or_refused(fmus, tmp_path, cap
 
 def test_an_fmu_given_to_run_is_named(fmus, tmp_path, capsys):
     assert run(tmp_path, VENDOR_FMU) == 2
-    assert "VendorMotor.fmu: an FMU; run takes a scenario" in one_line(capsys)
+    assert "VendorMotor.fmu: an FMU; run and check take a scenario" in one_line(capsys)
 
 
 def test_a_refused_run_leaves_no_folder_behind(fmus, tmp_path, capsys):
@@ -364,3 +364,17 @@ def test_a_system_connector_in_another_unit_than_the_controller_uses_is_refused(
     assert said in capsys.readouterr().out
     assert run(tmp_path, f) == 2
     assert said in capsys.readouterr().err
+
+
+def test_info_marks_a_component_that_is_not_an_fmu(tmp_path, capsys):
+    import zipfile as zf
+
+    bad = tmp_path / "bad.fmu"
+    with zf.ZipFile(bad, "w") as z:
+        z.writestr("a.txt", "hi")
+    ssd = (SCENARIOS / "systems" / "motor_arm" / "SystemStructure.ssd").read_text()
+    ssd = ssd.replace("../../../fmus/build/Motor.fmu", str(bad))
+    (tmp_path / "SystemStructure.ssd").write_text(ssd)
+    assert main(["info", str(tmp_path)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("motor"))
+    assert "(NOT USABLE: no modelDescription.xml in the FMU)" in line

@@ -40,8 +40,9 @@ def load_target(path: Path):
     if p.is_dir() or p.suffix.lower() in (".ssd", ".ssp"):
         return scenario_from_system(p)
     if p.suffix.lower() == ".fmu":
-        raise RobocosimError(f"{p}: an FMU; run takes a scenario (.toml) or an SSP system "
-                             "(.ssd, .ssp or a folder) that uses it")
+        raise RobocosimError(f"{p}: an FMU; run and check take a scenario (.toml) or an "
+                             "SSP system (.ssd, .ssp or a folder) that uses it (info and "
+                             "validate take an FMU)")
     if p.is_file() and p.suffix.lower() != ".toml":  # a results.csv, a metrics.json, ...
         raise RobocosimError(f"{p}: a {p.suffix or 'suffix-less'} file; run and check take a "
                              "scenario (.toml) or an SSP system (.ssd, .ssp or a folder)")

@@ -56,13 +56,27 @@ def _describe_fmu(path: Path) -> str:
     return "\n".join(lines)
 
 
+def _component_note(fmu: Path) -> str:
+    """'' for an FMU that passes check_fmu, else why not (run and validate refuse it)."""
+    from ..common.errors import RobocosimError
+    from ..core.fmu_check import check_fmu
+
+    if not fmu.exists():
+        return "   (NOT FOUND: run and validate refuse the system)"
+    try:
+        check_fmu(fmu)
+    except RobocosimError as err:
+        why = str(err).removeprefix(f"{fmu}: ")
+        return f"   (NOT USABLE: {why})"
+    return ""
+
+
 def _describe_system(path: Path) -> str:
     from .ssd import read_system
 
     s = read_system(path)
     lines = [f"{path}: system '{s.name}'", "  components:"]
-    lines += [f"    {name:<10} {src}" + ("" if Path(src).exists() else "   (NOT FOUND: run and "
-                                            "validate refuse the system)")
+    lines += [f"    {name:<10} {src}" + _component_note(Path(src))
               for name, src in s.components.items()]
     lines.append("  system connectors:")
     lines += [f"    {name:<12} {kind}" for name, kind in s.connectors.items()]
