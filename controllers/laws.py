@@ -102,7 +102,8 @@ class PaperLaw(DiscreteController):
             if p[key] == 0.0 and p["robust_form"] != "discontinuous":
                 raise ValueError(f"controller '{self.name}' parameter {key} = 0 with "
                                  f"robust_form = {p['robust_form']!r} divides by zero at "
-                                 f"s = 0: use {key} > 0 or robust_form = 'discontinuous'")
+                                 f"s = 0: use {key} > 0, or robust_form = "
+                                 "'discontinuous' (no boundary layer: give it no eps_*)")
         cx, cy = p["path_centre"]
         l1, l2 = self.true_lengths()
         self.nominal = NominalModel(

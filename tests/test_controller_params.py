@@ -76,11 +76,12 @@ def test_pair_of_the_torque_law_on_motors_is_two_positive_numbers():
 
 def test_accepted_values_are_kept_exactly_and_ints_become_floats():
     c = make_controller("task_space", 1e-4, {"lambda": 5, "robust": False,
-                                             "command_limit": math.inf, "eps_n": 0.0,
-                                             "robust_form": "discontinuous"})
+                                             "command_limit": math.inf, "eps_m": 0.25,
+                                             "robust_form": "eq31", "nu": 0})
     assert c.params["lambda"] == 5.0 and isinstance(c.params["lambda"], float)
     assert c.params["robust"] is False and c.delta_n == 0.0  # False is false, not truthy
-    assert c.limit == math.inf and c.params["eps_n"] == 0.0
+    assert c.limit == math.inf and c.params["eps_m"] == 0.25
+    assert c.params["nu"] == 0.0 and isinstance(c.params["nu"], float)
 
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
