@@ -215,10 +215,13 @@ def _run_in(args, scenario, out: Path) -> int:
         metrics = _add_reference(scenario, result, out, metrics, writer)
     metrics, signum = _add_verdict(scenario, result, out, metrics, margin=not args.no_margin)
     print_summary(result, metrics, writer.files)
-    if signum is not None:  # the run is whole; its margin was not measured
-        why = str(metrics.get("margin_error", "")).removeprefix("no margin: ")
-        print(f"robocosim: {why}: the run's files in {out} are whole, metrics.json has no "
-              "margin", file=sys.stderr)
+    if signum is not None:  # the run is whole; its margin, if asked for, not measured
+        from ..common.interrupts import NAMES
+
+        why = str(metrics.get("margin_error", ""))
+        why = (why.removeprefix("no margin: ") if why.startswith("no margin: interrupted")
+               else f"interrupted by {NAMES.get(signum, signum)} as the run ended")
+        print(f"robocosim: {why}: the run's files in {out} are whole", file=sys.stderr)
         return 128 + int(signum)
     if not result.completed:
         kept = (f"metrics.json covers the run up to t = {result.stop_time_reached:.6g} s"
