@@ -26,11 +26,42 @@ CONTROLLERS = {cls.name: cls for cls in (TorqueTaskSpaceLaw, TorqueLawOnMotors,
 ENTRY_POINT_GROUP = "robocosim.controllers"
 
 
+def source_files(name: str, base_dir: Path | None = None) -> list[Path]:
+    """The source files of a controller named `module:Class` or `file.py:Class`: its file
+    and the .py files beside it (which it may import); [] for a built-in or an entry
+    point's (robocosim's own code, or an installed package's). A study's run key digests
+    them, so an edited law is a new run."""
+    import importlib.util
+
+    if not isinstance(name, str) or ":" not in name or name in CONTROLLERS:
+        return []
+    target = name.rpartition(":")[0]
+    if target.endswith(".py"):
+        file = Path(target)
+        if not file.is_absolute() and base_dir is not None:
+            file = Path(base_dir) / file
+    else:
+        try:
+            spec = importlib.util.find_spec(target)
+        except (ImportError, ValueError):
+            return []
+        if spec is None or not spec.origin or not spec.origin.endswith(".py"):
+            return []
+        file = Path(spec.origin)
+    if not file.is_file():
+        return []
+    return sorted({file, *file.parent.glob("*.py")})
+
+
 def _from_file(file: Path, where: str):
-    """The module of a controller's own .py file (loaded once a process, by its path)."""
+    """The module of a controller's own .py file (loaded once a process, by its path and
+    its content: an edited file is loaded again, never the old code)."""
+    import hashlib
+
     if not file.is_file():
         raise ValueError(f"controller {where!r}: file {file} not found")
-    key = f"_robocosim_user_controller_{abs(hash(str(file.resolve())))}"
+    content = hashlib.sha256(file.read_bytes()).hexdigest()[:16]
+    key = f"_robocosim_user_controller_{abs(hash(str(file.resolve())))}_{content}"
     if key in sys.modules:
         return sys.modules[key]
     spec = importlib.util.spec_from_file_location(key, file)

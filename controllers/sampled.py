@@ -96,7 +96,12 @@ class TaskSpaceSampledLaw(TaskSpaceVoltageLaw):
     #: for an ingredient switched off would change nothing, so it is refused by name
     UNUSED_WHEN = {**TaskSpaceVoltageLaw.UNUSED_WHEN, "lambda": [("sliding", ("discrete",))],
                    "observer_bandwidth": [("observer", (False,))],
-                   "current_bandwidth": [("current_loop", ("backward",))]}
+                   "current_bandwidth": [("current_loop", ("backward",))],
+                   # eq. (16)'s gain and tau_m act in the backward current loop only
+                   "gamma": [("current_loop", ("zoh",))],
+                   "delta_m": [("current_loop", ("zoh",))],
+                   "eps_m": [*TaskSpaceVoltageLaw.UNUSED_WHEN["eps_m"],
+                             ("current_loop", ("zoh",))]}
 
     def __init__(self, dt: float, **params):
         super().__init__(dt, **params)  # refuses a parameter UNUSED_WHEN says is unused

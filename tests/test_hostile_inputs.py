@@ -378,3 +378,12 @@ def test_info_marks_a_component_that_is_not_an_fmu(tmp_path, capsys):
     assert main(["info", str(tmp_path)]) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("motor"))
     assert "(NOT USABLE: no modelDescription.xml in the FMU)" in line
+
+
+def test_check_refuses_a_stop_time_that_is_no_whole_number_of_steps_as_run_does(
+        fmus, tmp_path, capsys):
+    f = scenario(tmp_path, lambda t: t.replace("stop_time = 2.0", "stop_time = 0.05005"))
+    assert main(["check", str(f)]) == 1
+    assert "stop time 0.05005 s is not a whole number of 0.0001 s steps" in \
+        capsys.readouterr().out
+    assert main(["run", str(f), "--no-plots", "--output-dir", str(tmp_path / "o")]) == 2

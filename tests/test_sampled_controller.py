@@ -220,7 +220,10 @@ def test_a_parameter_of_an_ingredient_switched_off_is_refused(given, switch):
     ("task_space", {"eps_n": 0.9}, {"robust": False}),
     ("joint_space", {"delta_n": 9.0}, {"robust": False}),
     ("torque_task_space", {"eps_n": 0.9}, {"robust": False}),
-    ("task_space_sampled", {"nu": 0.5}, {})])
+    ("task_space_sampled", {"nu": 0.5}, {}),
+    ("task_space_sampled", {"gamma": 3.0}, {}),  # the default current loop is "zoh"
+    ("task_space_sampled", {"delta_m": 3.0}, {}),
+    ("task_space_sampled", {"eps_m": 0.5}, {})])
 def test_a_paper_laws_parameter_that_its_settings_leave_unused_is_refused(law, given,
                                                                           switch):
     """Found by a trial: each was accepted and the results were byte-identical to the run
@@ -231,5 +234,8 @@ def test_a_paper_laws_parameter_that_its_settings_leave_unused_is_refused(law, g
     with pytest.raises(ValueError, match=f"parameter {name} is not used with"):
         make_controller(law, 1e-4, {**given, **switch})
     make_controller(law, 1e-4, switch)
-    used = {"nu": {"robust_form": "eq31"}, "eps_n": {}, "eps_m": {}, "delta_n": {}}[name]
+    used = {"nu": {"robust_form": "eq31"}, "eps_n": {}, "eps_m": {}, "delta_n": {},
+            "gamma": {}, "delta_m": {}}[name]
+    if law == "task_space_sampled" and name in ("gamma", "delta_m", "eps_m"):
+        used = {"current_loop": "backward"}
     make_controller(law, 1e-4, {**given, **used})

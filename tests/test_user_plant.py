@@ -181,3 +181,29 @@ def test_a_users_law_that_hangs_is_named_not_the_fmu_before_it(example, tmp_path
     last = done.stderr.strip().splitlines()[-1]
     assert "controller 'slow_law': its step (Python code) at t = 0.05 s" in last, last
     assert "made no progress for 1 s" in last and "fmi2" not in last, last
+
+
+def test_an_edited_law_file_is_a_new_run_of_a_study(example, tmp_path):
+    """A study's run key digests a law of one's own (file.py:Class) and the modules beside
+    it: after an edit the study runs again instead of answering from the old rows; a
+    process that loaded the old file loads the new one."""
+    import shutil
+
+    from robocosim.controllers.registry import controller_class
+    from robocosim.orchestrator.studies.sweep import input_digest
+
+    folder = tmp_path / "copy"
+    shutil.copytree(example, folder)
+    scenario = folder / "pendulum.toml"
+    before = input_digest(scenario)
+    assert input_digest(scenario) == before  # stable when nothing changed
+    old = controller_class("pendulum_law.py:PendulumLaw", folder)
+    law = folder / "pendulum_law.py"
+    law.write_text(law.read_text().replace('"kp": Float(400.0', '"kp": Float(40.0'))
+    assert '"kp": Float(40.0' in law.read_text()
+    edited = input_digest(scenario)
+    assert edited != before
+    new = controller_class("pendulum_law.py:PendulumLaw", folder)
+    assert new is not old and new.PARAMETERS["kp"].default == 40.0
+    (folder / "helpers.py").write_text("X = 1\n")  # a module beside it, which it may import
+    assert input_digest(scenario) != edited

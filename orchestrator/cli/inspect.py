@@ -42,12 +42,24 @@ def _check(args) -> int:
     fit = fit_system(system, scenario.replace, scenario.ports, scenario)
     report, problems = compatibility_report(scenario, system, fit)
     if not problems:  # what only the run's set-up finds: its refusal is check's problem
-        why = _set_up_problem(scenario, fit)
+        why = _whole_steps_problem(scenario) or _set_up_problem(scenario, fit)
         if why is not None:
             problems = [why]
             report = report.rsplit("\n", 1)[0] + f"\nproblem: {why}\n1 problem(s)"
     print(report)
     return min(len(problems), 125)
+
+
+def _whole_steps_problem(scenario) -> str | None:
+    """`run` refuses a stop time that is not a whole number of steps; so does check."""
+    from ..common.errors import RobocosimError
+    from .run import _check_whole_steps
+
+    try:
+        _check_whole_steps(scenario)
+    except RobocosimError as err:
+        return str(err)
+    return None
 
 
 def _set_up_problem(scenario, fit) -> str | None:

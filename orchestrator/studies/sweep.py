@@ -81,7 +81,20 @@ def input_digest(scenario_path) -> str:
     # every file the SSD's bindings read, wherever it lies (../shared.ssv too)
     d["read_files"] = {name: file_digest(p) for name, p in system.files.items()}
     d["code"] = code_digest()  # an edited controller or model is a new run too
+    sources = controller_source_digest(sc.controller, sc.base_dir)
+    if sources:  # a law of one's own (a built-in's code is in code_digest)
+        d["controller_sources"] = sources
     return digest_of(d)
+
+
+def controller_source_digest(name, base_dir) -> dict:
+    """{file: sha256} of a user law's sources (controllers.registry.source_files): an
+    edited law file is a new run, as an edited built-in law is (code_digest)."""
+    from robocosim.controllers.registry import source_files
+
+    from ..common.provenance import file_digest
+
+    return {str(f): file_digest(f) for f in source_files(name, base_dir)}
 
 
 @functools.lru_cache(maxsize=1)
@@ -122,6 +135,9 @@ def run_key(spec: dict) -> str:
                                  "coupling", "controller", "params", "repeat",
                                  "controller_period", "margin")}
     body["margin_only"] = spec["phase"] == "root"
+    sources = controller_source_digest(spec["controller"], Path(spec["scenario"]).parent)
+    if sources:  # a law of one's own on the --controllers axis: its files' content too
+        body["controller_sources"] = sources
     return hashlib.sha1(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
 
 
