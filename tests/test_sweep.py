@@ -163,3 +163,30 @@ def test_a_run_takes_its_axes_start_values_controller_parameters_and_controller(
     joint = [v for (c, _), v in errors.items() if c == "joint_space"]
     task = [v for (c, _), v in errors.items() if c == ""]
     assert min(joint) > 5 * max(task)  # the joint-space law keeps the 0.0909 |X_d| error
+
+
+def test_a_sweep_resumed_with_other_thresholds_judges_its_rows_again(fmus, tmp_path):
+    """Found by a trial: the rows of the first sweep kept their old verdict (|u| 71 V <=
+    200 V, stable) beside a headline judged with --stable-voltage-V 50; and the headline of
+    a grid whose only run is UNSTABLE said '>= 0.0001'."""
+    import csv as csv_module
+    import json
+
+    from robocosim.orchestrator.cli.main import main
+
+    out = tmp_path / "sw"
+    args = ["sweep", str(SIM2), "--step-sizes", "1e-4", "--stop-time", "0.06", "--no-margin",
+            "--no-bisect", "--workers", "1", "--output-dir", str(out)]
+    assert main(args) == 0
+    with open(out / "runs.csv", newline="") as f:
+        first = list(csv_module.DictReader(f))
+    assert [r["stable"] for r in first] == ["True"]
+    assert main([*args, "--stable-voltage-V", "50"]) in (0, 1)
+    with open(out / "runs.csv", newline="") as f:
+        again = list(csv_module.DictReader(f))
+    assert [r["run_key"] for r in again] == [r["run_key"] for r in first]  # no new run
+    assert [r["stable"] for r in again] == ["False"]
+    assert "> 50 V" in again[0]["stability_reason"]
+    head = json.loads((out / "max_stable_step.json").read_text())
+    text = json.dumps(head)
+    assert "< 0.0001" in text and ">= 0.0001" not in text

@@ -145,5 +145,30 @@ class RunTable:
         self._writer.writerow({k: cell(v) for k, v in row.items()})
         self._file.flush()
 
+    def rejudge(self, judge) -> int:
+        """The verdict of every row already here judged again by `judge` (a Thresholds):
+        a study resumed with other thresholds must not keep the old ones' verdicts beside
+        its new rows. Rewrites the file when any changed; returns how many did."""
+        import fcntl
+
+        def text(v):  # as the file holds it
+            return "" if v is None else str(cell(v))
+
+        changed = 0
+        for row in self.rows.values():
+            verdict = judge.judge(row)
+            if (text(row.get("stable")), text(row.get("stability_reason"))) != (
+                    text(verdict.stable), text(verdict.reason)):
+                row["stable"], row["stability_reason"] = verdict.stable, verdict.reason
+                changed += 1
+        if changed:
+            self._file.close()
+            _rewrite(self.path, self.rows.values(), self.columns)
+            self._file = self.path.open("a", newline="", encoding="utf-8")
+            fcntl.flock(self._file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            self._writer = csv.DictWriter(self._file, fieldnames=self.columns,
+                                          extrasaction="ignore")
+        return changed
+
     def close(self):
         self._file.close()

@@ -194,6 +194,8 @@ def execute(client, task, specs, table, progress: Progress | None = None, judge=
     engine gave up on is a row with the engine's error."""
     from dask.distributed import as_completed
 
+    if judge is not None and hasattr(table, "rejudge"):  # resumed: today's thresholds
+        table.rejudge(judge)
     todo = list({s["run_key"]: s for s in specs if s["run_key"] not in table.rows}.values())
     futures = {client.submit(supervised, task, s, step_timeout, key=f"run-{s['run_key']}",
                              pure=False): s

@@ -680,7 +680,7 @@ def _headline(b: dict, hs, hu, rows, stable, steps):
     root = b["root"]
     if root is not None and (hu is None or hu > root):
         return root, f"{root:.4g}", "margin's root"
-    if hu is not None and (root is not None or hs is not None):
+    if hu is not None:  # an unstable run at or below the root, or without a root
         at = [r for r in rows if r.get("phase") != "root"
               and float(r["step_size"]) == hu and not stable(r)]
         why = stable.judge(at[0]).reason if at else "unstable"
