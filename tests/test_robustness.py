@@ -133,11 +133,15 @@ def test_the_front_is_the_best_direct_run_and_a_second_command_runs_nothing(
     best = min(v for v in direct.values() if v <= 20)
     assert float(row["best_max_task_error_mm"]) == pytest.approx(best, rel=1e-12)
     before = (out / "runs.csv").read_text()
+    # an earlier study's margin table in the folder (a --vary study): not this study's
+    (out / "margins.csv").write_text("step_size,parameter,margin\n0.0001,x,1\n")
+    (out / "margins_vs_step.png").write_bytes(b"\x89PNG stale")
     monkeypatch.setattr(runner, "make_client", lambda *a, **k: pytest.fail("a cluster for "
                                                                            "nothing to run"))
     assert main(argv) == 0
     assert "(0 new run(s))" in capsys.readouterr().out
     assert (out / "runs.csv").read_text() == before  # resumed: nothing ran again
+    assert not (out / "margins.csv").exists() and not (out / "margins_vs_step.png").exists()
 
 
 def test_an_edited_scenario_runs_again(cluster, tmp_path):

@@ -15,6 +15,14 @@ def write_outputs(plan, out: Path, result: dict) -> list[Path]:
     files = []
     criteria = " and ".join(c.text() for c in plan.criteria)
     follow = plan.controller_periods == [None]
+    # a table (and its figure) this study does not make, left by an earlier study in the
+    # folder, would be read as this one's (the report leads with margins.csv): removed
+    for key, stale in (("margins", ("margins.csv", "margins_vs_step.png")),
+                       ("samples", ("samples.csv", "monte_carlo.csv", "monte_carlo_band.png")),
+                       ("front", ("front.csv", "front.png"))):
+        if result.get(key) is None:
+            for name in stale:
+                (out / name).unlink(missing_ok=True)
     if result.get("margins") is not None:
         write_csv(out / "margins.csv", result["margins"])
         files.append(out / "margins.csv")
