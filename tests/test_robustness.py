@@ -215,6 +215,7 @@ MISTAKES = [
     (["--vary", "arm.m2=0.5:1", "--stop-time", "0.04", "--criterion",
       "max_current_error_after_50ms_A<=1"], "would never be measured"),
     ([], "nothing to study"),
+    (["--vary", "motor.qd1=0:1"], "motor.qd1 (fed by arm.qd1)"),  # as sweep --param
 ]
 
 

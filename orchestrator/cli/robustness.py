@@ -183,9 +183,13 @@ def plan_from_args(args):
     if n > MAX_RUNS:
         raise ScenarioError(f"the study makes up to {n} runs, more than {MAX_RUNS}: fewer "
                             "steps, samples, grid points or a coarser --margin-tol")
-    # what each run checks before its first step, once per configuration: not a study of
-    # failed rows
-    check_specs_start([plan.spec(cfg, {}, "check") for cfg in plan.configs()], scenario)
+    # what each run checks before its first step, once per configuration (not a study of
+    # failed rows), with each varied value set (a --vary of an input a connection feeds
+    # is refused here, as the sweep's --param is)
+    values = [{}, *({v.name: value} for v in varies for value in (v.lo, v.hi)),
+              *({name: value} for name, vals in front.items() for value in vals[:1])]
+    check_specs_start([plan.spec(cfg, vals, "check") for cfg in plan.configs()
+                       for vals in values], scenario)
     return plan, notes
 
 
