@@ -216,6 +216,8 @@ MISTAKES = [
       "max_current_error_after_50ms_A<=1"], "would never be measured"),
     ([], "nothing to study"),
     (["--vary", "motor.qd1=0:1"], "motor.qd1 (fed by arm.qd1)"),  # as sweep --param
+    (["--front", "controller.lambda=2,,4"], "--front controller.lambda=2,,4: an empty item"),
+    (["--vary", "arm.m2=0.5:1", "--step-timeout", "-1"], "--step-timeout -1: seconds >= 0"),
 ]
 
 

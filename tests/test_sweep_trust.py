@@ -302,6 +302,10 @@ REFUSED = [
     (["--margin-perturbation", "nan"], "--margin-perturbation nan: must be a finite number"),
     (["--margin-tol", "0"], "--margin-tol 0.0: must be a finite number > 0"),
     (["--margin-tol", "1e-9"], "--margin-tol 1e-09: must be at least 1e-05"),
+    (["--algorithms", "jacobi,,gauss-seidel"], "--algorithms jacobi,,gauss-seidel: an "
+                                               "empty item"),
+    (["--param", "arm.m2=1,,2"], "--param arm.m2=1,,2: an empty item"),
+    (["--step-timeout", "-1"], "--step-timeout -1: seconds >= 0"),
 ]
 
 

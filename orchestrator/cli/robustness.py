@@ -97,9 +97,11 @@ def add_parser(sub, common) -> None:
 
 
 def _names(text: str, allowed, option: str) -> list[str]:
-    values = list(dict.fromkeys(v.strip() for v in text.split(",") if v.strip()))
-    if not values:
+    from ..studies.checks import name_list
+
+    if not text.strip():
         raise ScenarioError(f"{option}: no value given")
+    values = name_list(text, option)
     bad = [v for v in values if v not in allowed]
     if bad:
         raise ScenarioError(f"{option}: {', '.join(bad)} not one of {', '.join(allowed)}")
@@ -113,6 +115,7 @@ def plan_from_args(args):
         check_combinations,
         check_scheduler,
         check_specs_start,
+        check_step_timeout,
         check_times,
         check_workers,
     )
@@ -131,6 +134,7 @@ def plan_from_args(args):
     from ..system.scenario import ALGORITHMS, COUPLINGS, load_scenario
 
     check_workers(args.workers)
+    check_step_timeout(args.step_timeout)
     check_scheduler(args.scheduler, args.scheduler_timeout)
     varies = parse_vary(args.vary)
     if not args.criterion:

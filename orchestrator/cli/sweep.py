@@ -21,7 +21,13 @@ log = logging.getLogger("robocosim")
 
 
 def _sweep(args) -> int:
-    from ..studies.checks import check_bisect_tol, check_scheduler, check_workers
+    from ..studies.checks import (
+        check_bisect_tol,
+        check_scheduler,
+        check_step_timeout,
+        check_workers,
+        name_list,
+    )
     from ..studies.sweep import (
         Stability,
         SweepPlan,
@@ -33,6 +39,7 @@ def _sweep(args) -> int:
 
     # every option is refused here, before a cluster starts or an FMU is loaded
     check_workers(args.workers)
+    check_step_timeout(args.step_timeout)
     check_scheduler(args.scheduler, args.scheduler_timeout)
     if args.no_bisect and args.bisect_tol is not None:
         raise RobocosimError("--bisect-tol and --no-bisect contradict each other: give one")
@@ -41,8 +48,8 @@ def _sweep(args) -> int:
     stable = Stability(args.stable_task_error_mm, args.stable_voltage_V,
                        args.stable_current_error_A)
     load_scenario(args.scenario)  # a bad scenario is named before anything else of it
-    algorithms = list(dict.fromkeys(a.strip() for a in args.algorithms.split(",") if a.strip()))
-    couplings = list(dict.fromkeys(c.strip() for c in args.couplings.split(",") if c.strip()))
+    algorithms = name_list(args.algorithms, "--algorithms")
+    couplings = name_list(args.couplings, "--couplings")
     for value, allowed, what in ((algorithms, ALGORITHMS, "--algorithms"),
                                  (couplings, COUPLINGS, "--couplings")):
         bad = [v for v in value if v not in allowed]

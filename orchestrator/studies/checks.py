@@ -37,6 +37,23 @@ def positive_finite(value: float, option: str) -> float:
     return float(value)
 
 
+def check_step_timeout(timeout: float | None) -> None:
+    """--step-timeout of a study: seconds >= 0 (0: none), as `run` takes it."""
+    import math
+
+    if timeout is not None and not (math.isfinite(timeout) and timeout >= 0):
+        raise ScenarioError(f"--step-timeout {timeout:g}: seconds >= 0 (0: no timeout)")
+
+
+def name_list(text: str, option: str) -> list[str]:
+    """A comma-separated list of names, each once; an empty item refused (a doubled or
+    trailing comma), as --step-sizes refuses one."""
+    items = [v.strip() for v in text.split(",")]
+    if any(not v for v in items):
+        raise ScenarioError(f"{option} {text}: an empty item (a doubled or trailing comma)")
+    return list(dict.fromkeys(items))
+
+
 def check_workers(workers: int | None) -> None:
     if workers is not None and not 1 <= workers <= max_workers():
         raise ScenarioError(f"--workers {workers}: must be between 1 and {max_workers()} "

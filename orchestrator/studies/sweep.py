@@ -813,7 +813,11 @@ def parse_param_axis(items: list[str]) -> dict[str, list]:
         if name in axes:
             raise ScenarioError(f"--param {name}: given twice; list every value once: "
                                 f"--param {name}=V1,V2,...")
-        texts = [v.strip() for v in values.split(",") if v.strip()]
+        texts = [v.strip() for v in values.split(",")]
+        if any(not t for t in texts) and any(texts):  # none at all: said below
+            raise ScenarioError(f"--param {name}={values}: an empty item (a doubled or "
+                                "trailing comma)")
+        texts = [t for t in texts if t]
         # a number-looking value must read as typed (TOML would take 1_0 as 10)
         odd = [t for t in texts if not is_decimal(t) and (
             t[:1].isdigit() or t[:1] in "+-." or any(c.isdigit() and not c.isascii()
