@@ -109,6 +109,7 @@ def test_a_negative_unit_factor_is_noted_in_check_and_in_run_json(tmp_path):
     check = _robocosim("check", tmp_path)
     words = "bad: Misbehave defines 'mA' with a negative factor"
     assert words in check.stdout, check.stdout + check.stderr
+    assert check.returncode == 0  # noted, not a problem (an SSD without times: no set-up)
     out = tmp_path / "out"
     done = _robocosim("run", tmp_path, "--stop-time", "0.01", "--step-size", "1e-3",
                       "--no-plots", "--output-dir", out)

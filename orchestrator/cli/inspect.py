@@ -41,7 +41,9 @@ def _check(args) -> int:
     system = read_system(scenario.system)
     fit = fit_system(system, scenario.replace, scenario.ports, scenario)
     report, problems = compatibility_report(scenario, system, fit)
-    if not problems:  # what only the run's set-up finds: its refusal is check's problem
+    timed = scenario.stop_time is not None and scenario.step_size is not None
+    if not problems and timed:  # what only the run's set-up finds (an SSD without times:
+        # the run's command line gives them, so its set-up is not tried here)
         why = _whole_steps_problem(scenario) or _set_up_problem(scenario, fit)
         if why is not None:
             problems = [why]
